@@ -1,0 +1,133 @@
+"""Stability analysis of the closed loop by Drake's `Linearize`.
+
+- Continuous time: `Linearize` (AutoDiffXd through plant, actuation and controller) of the
+  continuous-time closed loop at its equilibrium gives A; the poles are eig(A).
+- Discrete time (the 1 kHz controller): the plant with its actuation is linearized about
+  the same point, (A_p, B_p), and discretized exactly for a zero-order hold of one
+  controller period with Drake's `DiscreteTimeApproximation`, (Phi, Gamma); the
+  controller's linearization u = u* + K (x - x*) closes the loop,
+  x[k+1] = (Phi + Gamma K) x[k]. This is exact for the linearized sampled loop.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import InputPortSelection, OutputPortSelection
+from pydrake.systems.analysis import DiscreteTimeApproximation
+from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
+
+from drake_pfl.diagram import CONTROLLER, PLANT, build_diagram, build_open_loop, create_scenario_context
+from drake_pfl.scenario import Scenario
+
+
+@dataclasses.dataclass
+class LinearizationResult:
+    controller: str
+    x_eq: np.ndarray  # the equilibrium (q, v) the loop was linearized about
+    u_eq: np.ndarray  # the wrench there
+    A: np.ndarray  # continuous-time closed loop
+    poles: np.ndarray  # eig(A), complex
+    K: np.ndarray  # du/dx of the controller
+    A_d: np.ndarray  # discrete-time closed loop, Phi + Gamma K
+    eigenvalues: np.ndarray  # eig(A_d), complex
+    period: float
+
+    def to_json(self) -> dict:
+        pairs = lambda z: [[float(c.real), float(c.imag)] for c in z]
+        return {
+            "controller": self.controller,
+            "x_eq": self.x_eq.tolist(),
+            "u_eq": self.u_eq.tolist(),
+            "continuous": {
+                "poles": pairs(self.poles),
+                "max_real": float(self.poles.real.max()),
+            },
+            "discrete": {
+                "method": "exact zero-order-hold discretization of the linearized plant "
+                "(Drake DiscreteTimeApproximation) closed with the linearized controller",
+                "period_s": self.period,
+                "eigenvalues": pairs(self.eigenvalues),
+                "max_abs": float(np.abs(self.eigenvalues).max()),
+            },
+        }
+
+
+def _sorted(z):
+    return z[np.lexsort((z.imag, z.real))]
+
+
+def _continuous_closed_loop(scenario: Scenario, x):
+    diagram = build_diagram(scenario, sampled=False)
+    return diagram, create_scenario_context(diagram, scenario, x)
+
+
+_NO_PORTS = dict(
+    input_port_index=InputPortSelection.kNoInput,
+    output_port_index=OutputPortSelection.kNoOutput,
+)
+
+
+def find_equilibrium(scenario: Scenario, *, tol=1e-10, max_iterations=20):
+    """The closed loop's equilibrium (q*, 0) nearest the reference, by Newton's method on
+    qddot(q, 0) = 0 with Jacobians from Drake's `FirstOrderTaylorApproximation`. At the
+    paper's equilibrium q_ref = 0 this returns the reference itself; a non-equilibrium
+    set point that the load cannot hold exactly (it must hang plumb) moves slightly."""
+    n = scenario.num_joints
+    x = np.concatenate((scenario.x_ref()[:n], np.zeros(n)))
+    for _ in range(max_iterations):
+        diagram, context = _continuous_closed_loop(scenario, x)
+        qdd = diagram.EvalTimeDerivatives(context).get_vector().CopyToVector()[n:]
+        if np.abs(qdd).max() < tol:
+            return x
+        A = FirstOrderTaylorApproximation(diagram, context, **_NO_PORTS).A()
+        x[:n] -= np.linalg.solve(A[n:, :n], qdd)
+    raise RuntimeError(
+        f"no closed-loop equilibrium found near reference.q = {scenario.x_ref()[:n]} "
+        f"(residual joint acceleration {np.abs(qdd).max():.3g} rad/s^2)"
+    )
+
+
+def linearize(scenario: Scenario) -> LinearizationResult:
+    """Poles of the continuous-time and eigenvalues of the sampled closed loop of
+    `scenario` (with its controller mode) at its equilibrium."""
+    x_eq = find_equilibrium(scenario)
+    diagram, context = _continuous_closed_loop(scenario, x_eq)
+    A = Linearize(diagram, context, **_NO_PORTS).A()
+    controller = diagram.GetSubsystemByName(CONTROLLER)
+    controller_context = controller.GetMyContextFromRoot(context)
+    u_eq = controller.get_wrench_output_port().Eval(controller_context)
+
+    # du/dx of the controller alone, its reference input held.
+    ctrl_context = controller.CreateDefaultContext()
+    controller.get_state_input_port().FixValue(ctrl_context, x_eq)
+    controller.get_reference_input_port().FixValue(ctrl_context, scenario.x_ref())
+    K = Linearize(
+        controller,
+        ctrl_context,
+        input_port_index=controller.get_state_input_port().get_index(),
+        output_port_index=controller.get_wrench_output_port().get_index(),
+    ).D()
+
+    open_loop = build_open_loop(scenario)
+    ol_context = create_scenario_context(open_loop, scenario, x_eq)
+    open_loop.GetInputPort("wrench").FixValue(ol_context, u_eq)
+    plant_linear = Linearize(
+        open_loop,
+        ol_context,
+        input_port_index=open_loop.GetInputPort("wrench").get_index(),
+        output_port_index=OutputPortSelection.kNoOutput,
+    )
+    period = 1.0 / scenario.controller.rate_hz
+    discrete = DiscreteTimeApproximation(plant_linear, period)
+    A_d = discrete.A() + discrete.B() @ K
+    return LinearizationResult(
+        controller=scenario.controller.mode,
+        x_eq=x_eq,
+        u_eq=np.asarray(u_eq),
+        A=A,
+        poles=_sorted(np.linalg.eigvals(A)),
+        K=K,
+        A_d=A_d,
+        eigenvalues=_sorted(np.linalg.eigvals(A_d)),
+        period=period,
+    )

@@ -1,0 +1,104 @@
+"""The closed loop as one Drake Diagram.
+
+    reference ──► pfl_controller ──► wrench_zoh (1 kHz) ──► platform_actuation ──► plant
+        ▲                ▲                                        ▲               │
+        │                └──────────────── state ────────────────────── body_poses┘
+
+`build_diagram(scenario)` is the sampled loop that is simulated; with `sampled=False` the
+controller feeds the actuation directly (the continuous-time loop that `Linearize`
+differentiates). Every system is named; state, wrench and reference are logged.
+"""
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+
+from drake_pfl.model import add_mechanism, apply_plant_parameters
+from drake_pfl.pfl_controller import PflController
+from drake_pfl.platform_actuation import MakePlatformActuation
+from drake_pfl.scenario import Scenario
+
+PLANT = "plant"
+CONTROLLER = "pfl_controller"
+ACTUATION = "platform_actuation"
+STATE_LOGGER = "state_logger"
+WRENCH_LOGGER = "wrench_logger"
+REFERENCE_LOGGER = "reference_logger"
+VISUALIZER = "meshcat_visualizer"
+
+
+def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | None):
+    if meshcat is None:
+        plant = builder.AddNamedSystem(PLANT, MultibodyPlant(time_step=0.0))
+    else:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+        plant.set_name(PLANT)
+    add_mechanism(plant, scenario.mechanism)
+    plant.Finalize()
+    actuation = builder.AddSystem(MakePlatformActuation(plant, scenario.mechanism))
+    builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
+    builder.Connect(
+        actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+    )
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        ).set_name(VISUALIZER)
+    return plant, actuation
+
+
+def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled: bool = True):
+    """The closed loop of `scenario`. Use `create_scenario_context` for its context."""
+    builder = DiagramBuilder()
+    plant, actuation = _add_plant_and_actuation(builder, scenario, meshcat)
+    controller = builder.AddNamedSystem(
+        CONTROLLER, PflController(scenario.model, scenario.controller)
+    )
+    reference = builder.AddNamedSystem("reference", ConstantVectorSource(scenario.x_ref()))
+    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+    builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
+    period = 1.0 / scenario.controller.rate_hz
+    wrench = controller.get_wrench_output_port()
+    if sampled:
+        zoh = builder.AddNamedSystem(
+            "wrench_zoh", ZeroOrderHold(period, scenario.mechanism.num_outputs)
+        )
+        builder.Connect(wrench, zoh.get_input_port())
+        wrench = zoh.get_output_port()
+    builder.Connect(wrench, actuation.GetInputPort("wrench"))
+    for name, port in (
+        (STATE_LOGGER, plant.get_state_output_port()),
+        (WRENCH_LOGGER, wrench),
+        (REFERENCE_LOGGER, reference.get_output_port()),
+    ):
+        LogVectorOutput(port, builder, publish_period=period).set_name(name)
+    diagram = builder.Build()
+    diagram.set_name(f"{scenario.model}_closed_loop")
+    return diagram
+
+
+def build_open_loop(scenario: Scenario):
+    """Plant and actuation only, with the wrench u as the diagram's input port `wrench`
+    and the plant state as its output port `state`."""
+    builder = DiagramBuilder()
+    plant, actuation = _add_plant_and_actuation(builder, scenario, None)
+    builder.ExportInput(actuation.GetInputPort("wrench"), "wrench")
+    builder.ExportOutput(plant.get_state_output_port(), "state")
+    diagram = builder.Build()
+    diagram.set_name(f"{scenario.model}_open_loop")
+    return diagram
+
+
+def create_scenario_context(diagram, scenario: Scenario, x=None):
+    """A context of `diagram` with the scenario's plant parameters and initial state (or
+    the state `x`)."""
+    context = diagram.CreateDefaultContext()
+    plant = diagram.GetSubsystemByName(PLANT)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    apply_plant_parameters(plant, plant_context, scenario.plant)
+    if x is None:
+        x = np.concatenate((scenario.q0(), scenario.v0()))
+    plant.SetPositionsAndVelocities(plant_context, x)
+    return context

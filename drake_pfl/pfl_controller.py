@@ -1,0 +1,199 @@
+"""The paper's partial feedback linearization laws as a Drake LeafSystem.
+
+Symbols and equations follow Das and Ott (LaTeX labels of ../shared/paper); the wrench
+u = [Fx, Fy, tau_z] is expressed in the yaw-free cable frame C (CONVENTIONS section 2).
+
+    Lambda_y = (B^T M^-1 J_u^T)^-1                                   eq:dyn_y_pd+_var
+    mu_y     = Lambda_y B^T M^-1 C qdot,   rho_y = Lambda_y B^T M^-1 g
+    lambda_c = A M^-1 J_u^T,  mu_c = A M^-1 C qdot,  rho_c = A M^-1 g eq:extract
+    G = Lambda_y [I 0]^T,     R = mu_y + rho_y - K_dy ydot~ - K_py y~ eq:u_2
+    v_a  = (lambda_c G)^-1 (mu_c + rho_c - lambda_c R - K_dc qdot_c~ - K_pc q_c~)   eq:qa_ref
+    v̄_a  = v_a + (lambda_c G)^-1 lambda_c (-K_dy ydot~ - K_py y~)                  eq:qa_ref_bar
+    u    = G v_a (standard PFL, "pfl_s")  or  G v̄_a (PFL with coupling, "pfl_c")  + R
+                                                                     u:proposed
+
+M, C qdot, g and J_u come from the controller's own MultibodyPlant of the nominal
+parameters, never from the simulated plant.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractValue
+from pydrake.math import inv as drake_inv
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from drake_pfl.model import calc_wrench_jacobian, get_mechanism, make_plant
+
+CONTROLLER_MODES = ("pfl_s", "pfl_c")
+
+# CONVENTIONS section 3, "simulation" gains of the full model; a mechanism picks the
+# entries of its joints through Mechanism.gain_index_y / gain_index_c.
+PAPER_SIMULATION_GAINS = {
+    "Kpy": (4230.0, 4230.0, 30.0),
+    "Kdy": (3950.0, 3950.0, 10.0),
+    "Kpc": (2200.0, 2200.0),
+    "Kdc": (50.0, 50.0),
+}
+_GAIN_GROUP = {"Kpy": "y", "Kdy": "y", "Kpc": "c", "Kdc": "c"}
+
+
+@dataclasses.dataclass(kw_only=True)
+class PflControllerParams:
+    """Options of `PflController`. Gains are the diagonals of K_py, K_dy (over the
+    outputs y) and K_pc, K_dc (over the passive joints q_c); unset gains take the paper's
+    simulation gains of the corresponding joints."""
+
+    mode: str = "pfl_c"  # pfl_s | pfl_c
+    Kpy: list[float] | None = None
+    Kdy: list[float] | None = None
+    Kpc: list[float] | None = None
+    Kdc: list[float] | None = None
+    # Gravity and Coriolis compensation (the mu and rho terms); the paper's experiments
+    # drop them.
+    compensation: bool = True
+    # Controller update rate [Hz] in simulation (a zero-order hold on the wrench).
+    rate_hz: float = 1000.0
+    # Largest 1-norm condition number of Lambda_y^-1 and lambda_c G accepted before the
+    # controller refuses to act (the joint chain is singular at q2 = +-pi/2).
+    max_condition_number: float = 1e6
+
+
+def resolve_gains(params: PflControllerParams, mechanism) -> dict[str, np.ndarray]:
+    """The four gain diagonals for `mechanism`, from `params` or the paper's defaults."""
+    gains = {}
+    for name, group in _GAIN_GROUP.items():
+        value = getattr(params, name)
+        if value is None:
+            index = mechanism.gain_index_y if group == "y" else mechanism.gain_index_c
+            value = [PAPER_SIMULATION_GAINS[name][i] for i in index]
+        gains[name] = np.asarray(value, dtype=float)
+    return gains
+
+
+class IllConditionedError(RuntimeError):
+    """The PFL law cannot be evaluated: a matrix it inverts is (nearly) singular."""
+
+
+@TemplateSystem.define("PflController_", T_list=(float, AutoDiffXd))
+def PflController_(T):
+    class Impl(LeafSystem_[T]):
+        """Standard PFL or PFL with coupling for a `Mechanism`.
+
+        Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n.
+        Output port: `wrench` u (size n_u), in the yaw-free cable frame C.
+        """
+
+        def _construct(self, mechanism_name: str, params: PflControllerParams, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if params.mode not in CONTROLLER_MODES:
+                raise ValueError(
+                    f"controller.mode is {params.mode!r}; allowed values: "
+                    + ", ".join(CONTROLLER_MODES)
+                )
+            self._mechanism_name = mechanism_name
+            self._params = params
+            mechanism = get_mechanism(mechanism_name)
+            self._mechanism = mechanism
+            plant = make_plant(mechanism)
+            self._plant = plant if T == float else plant.ToAutoDiffXd()
+            self._plant_context = self._plant.CreateDefaultContext()
+            n = self._plant.num_positions()
+            self._n = n
+            self._ny = mechanism.num_outputs
+            self._nc = mechanism.num_passive
+            if self._nc > self._ny:
+                raise ValueError(
+                    f"{mechanism_name}: {self._nc} passive joints but only {self._ny} "
+                    "outputs; lambda_c G cannot be inverted"
+                )
+            gains = resolve_gains(params, mechanism)
+            self._Kpy, self._Kdy = gains["Kpy"], gains["Kdy"]
+            self._Kpc, self._Kdc = gains["Kpc"], gains["Kdc"]
+            self._coupling = params.mode == "pfl_c"
+            self._compensation = params.compensation
+            self._max_cond = params.max_condition_number
+            self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+            self._reference_port = self.DeclareVectorInputPort("reference", 2 * n)
+            self._wrench_port = self.DeclareVectorOutputPort(
+                "wrench", self._ny, self._CalcWrench
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self, other._mechanism_name, other._params, converter=converter
+            )
+
+        def get_state_input_port(self):
+            return self._state_port
+
+        def get_reference_input_port(self):
+            return self._reference_port
+
+        def get_wrench_output_port(self):
+            return self._wrench_port
+
+        def CalcWrench(self, x, x_ref):
+            """u for the state x = (q, v) and reference x_ref = (q_ref, v_ref)."""
+            n, ny, nc = self._n, self._ny, self._nc
+            plant, context = self._plant, self._plant_context
+            plant.SetPositionsAndVelocities(context, x)
+            Minv = drake_inv(plant.CalcMassMatrix(context))
+            J_u = calc_wrench_jacobian(plant, context, self._mechanism)
+            x_err = x - x_ref
+            y_err, yd_err = x_err[:ny], x_err[n : n + ny]
+            qc_err, qcd_err = x_err[ny:n], x_err[n + ny :]
+
+            Minv_JT = Minv @ J_u.T
+            Lambda_y = self._inv_checked(Minv_JT[:ny], "Lambda_y^-1 = B^T M^-1 J_u^T", x)
+            lambda_c = Minv_JT[ny:]  # eq:extract
+            G = Lambda_y[:, :nc]  # eq:u_2
+            pd_y = -self._Kdy * yd_err - self._Kpy * y_err
+            R = pd_y  # eq:u_2, with mu_y + rho_y added when compensating
+            rhs_c = -self._Kdc * qcd_err - self._Kpc * qc_err
+            if self._compensation:
+                Minv_Cv = Minv @ plant.CalcBiasTerm(context)  # M^-1 C(q, qdot) qdot
+                Minv_g = Minv @ -plant.CalcGravityGeneralizedForces(context)  # M^-1 g(q)
+                mu_y = Lambda_y @ Minv_Cv[:ny]  # eq:dyn_y_pd+_var
+                rho_y = Lambda_y @ Minv_g[:ny]
+                mu_c, rho_c = Minv_Cv[ny:], Minv_g[ny:]  # eq:extract
+                R = R + mu_y + rho_y
+                rhs_c = rhs_c + mu_c + rho_c
+            lambda_c_G_inv = self._inv_checked(lambda_c @ G, "lambda_c G", x)
+            v_a = lambda_c_G_inv @ (rhs_c - lambda_c @ R)  # eq:qa_ref
+            if self._coupling:
+                v_a = v_a + lambda_c_G_inv @ (lambda_c @ pd_y)  # eq:qa_ref_bar
+            u = G @ v_a + R  # u:proposed
+            if T == float and not np.isfinite(u).all():
+                raise IllConditionedError(
+                    f"PflController: non-finite wrench {u} at x = {x}, x_ref = {x_ref}"
+                )
+            return u
+
+        def _inv_checked(self, A, name, x):
+            A_inv = drake_inv(A)
+            if T == float:
+                values, values_inv = A, A_inv
+            else:
+                values, values_inv = ExtractValue(A), ExtractValue(A_inv)
+            cond = np.abs(values).sum(axis=0).max() * np.abs(values_inv).sum(axis=0).max()
+            if not cond <= self._max_cond:
+                q = np.asarray(x[: self._n] if T == float else ExtractValue(x[: self._n]))
+                raise IllConditionedError(
+                    f"PflController: {name} is ill-conditioned (1-norm condition number "
+                    f"{cond:.3g} > controller.max_condition_number = {self._max_cond:.3g}) "
+                    f"at q = {np.array2string(q.ravel().astype(float), precision=4)} rad; "
+                    "the joint chain is singular at q2 = +-pi/2"
+                )
+            return A_inv
+
+        def _CalcWrench(self, context, output):
+            x = self._state_port.Eval(context)
+            x_ref = self._reference_port.Eval(context)
+            output.SetFromVector(self.CalcWrench(x, x_ref))
+
+    return Impl
+
+
+PflController = PflController_[None]

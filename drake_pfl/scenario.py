@@ -1,0 +1,205 @@
+"""Scenarios: one typed dataclass, loaded from YAML with Drake's `yaml_load_typed`.
+
+A scenario file states only what differs from the defaults below; the defaults are the
+paper's simulation setup (CONVENTIONS section 3). Bad files fail with `ScenarioError`,
+whose message names the file and the field.
+"""
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+
+from drake_pfl.model import MECHANISMS, PlantParameters, get_mechanism
+from drake_pfl.pfl_controller import CONTROLLER_MODES, PflControllerParams
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value that cannot be used; the message names the field."""
+
+
+@dataclasses.dataclass(kw_only=True)
+class JointState:
+    """Joint positions q [rad] and velocities v [rad/s]; unset means zeros."""
+
+    q: list[float] | None = None
+    v: list[float] | None = None
+
+
+def _default_simulator_config() -> SimulatorConfig:
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3",
+        max_step_size=1e-3,
+        accuracy=1e-5,
+        use_error_control=True,
+    )
+
+
+@dataclasses.dataclass(kw_only=True)
+class Scenario:
+    # Which mechanism: suspended_platform (5-DOF) or planar_double_pendulum (2-DOF).
+    model: str = "suspended_platform"
+    # The simulated (true) plant's masses and inertias; the controller keeps the nominal
+    # model of the URDF.
+    plant: PlantParameters = dataclasses.field(default_factory=PlantParameters)
+    controller: PflControllerParams = dataclasses.field(default_factory=PflControllerParams)
+    initial_state: JointState = dataclasses.field(default_factory=JointState)
+    # The set point (q_ref, v_ref) fed to the controller's reference input.
+    reference: JointState = dataclasses.field(default_factory=JointState)
+    duration: float = 30.0  # [s]
+    simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
+    random_seed: int = 0
+    # A run whose joint speed exceeds this [rad/s], or whose state is not finite, is
+    # stopped and reported as diverged.
+    divergence_velocity: float = 50.0
+
+    @property
+    def mechanism(self):
+        return get_mechanism(self.model)
+
+    def q0(self) -> np.ndarray:
+        return _or_zeros(self.initial_state.q, self.num_joints)
+
+    def v0(self) -> np.ndarray:
+        return _or_zeros(self.initial_state.v, self.num_joints)
+
+    def x_ref(self) -> np.ndarray:
+        n = self.num_joints
+        return np.concatenate(
+            (_or_zeros(self.reference.q, n), _or_zeros(self.reference.v, n))
+        )
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.mechanism.joints)
+
+
+def _or_zeros(values, n):
+    return np.zeros(n) if values is None else np.asarray(values, dtype=float)
+
+
+def load_scenario(path, *, controller: str | None = None) -> Scenario:
+    """Loads and validates a scenario file; `controller` overrides controller.mode."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {path} not found")
+    text = path.read_text()
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: expected a mapping of scenario fields at the top level")
+    _check_keys(raw, Scenario, "", path)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text) if raw else Scenario()
+    except RuntimeError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    if controller is not None:
+        scenario.controller.mode = controller
+    validate_scenario(scenario, source=str(path))
+    return scenario
+
+
+def _fields_of(schema) -> dict[str, typing.Any] | None:
+    """Field name -> type of a dataclass or a Drake serializable struct, else None."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    if hasattr(schema, "__fields__") and isinstance(schema.__fields__, tuple):
+        return {f.name: f.type for f in schema.__fields__}
+    return None
+
+
+def _check_keys(raw: dict, schema, prefix: str, path) -> None:
+    fields = _fields_of(schema)
+    for key, value in raw.items():
+        name = f"{prefix}{key}"
+        if key not in fields:
+            raise ScenarioError(
+                f"{path}: unknown field {name!r}; allowed fields"
+                + (f" of {prefix.rstrip('.')!r}" if prefix else "")
+                + f": {', '.join(fields)}"
+            )
+        sub = fields[key]
+        args = [a for a in typing.get_args(sub) if a is not type(None)]
+        if len(args) == 1 and _fields_of(args[0]) is not None:
+            sub = args[0]
+        if _fields_of(sub) is not None:
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{path}: field {name!r} must be a mapping")
+            _check_keys(value, sub, name + ".", path)
+
+
+def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
+    """Raises ScenarioError naming the first bad field of `scenario`."""
+
+    def fail(field, message):
+        raise ScenarioError(f"{source}: field {field!r} {message}")
+
+    if scenario.model not in MECHANISMS:
+        fail("model", f"is {scenario.model!r}; allowed values: {', '.join(sorted(MECHANISMS))}")
+    mech = scenario.mechanism
+    n, ny, nc = len(mech.joints), mech.num_outputs, mech.num_passive
+
+    def check_vector(field, values, length, *, positive=False):
+        if values is None:
+            return
+        if len(values) != length:
+            fail(field, f"has {len(values)} entries; {scenario.model} needs {length}")
+        for x in values:
+            if not math.isfinite(x):
+                fail(field, f"has a non-finite entry {x}")
+            if positive and not x > 0:
+                fail(field, f"must be positive, got {x}")
+
+    c = scenario.controller
+    if c.mode not in CONTROLLER_MODES:
+        fail("controller.mode", f"is {c.mode!r}; allowed values: {', '.join(CONTROLLER_MODES)}")
+    for name, length in (("Kpy", ny), ("Kdy", ny), ("Kpc", nc), ("Kdc", nc)):
+        check_vector(f"controller.{name}", getattr(c, name), length, positive=True)
+    check_scalar = _scalar_checker(fail)
+    check_scalar("controller.rate_hz", c.rate_hz)
+    check_scalar("controller.max_condition_number", c.max_condition_number)
+    check_vector("initial_state.q", scenario.initial_state.q, n)
+    check_vector("initial_state.v", scenario.initial_state.v, n)
+    check_vector("reference.q", scenario.reference.q, n)
+    check_vector("reference.v", scenario.reference.v, n)
+    check_scalar("duration", scenario.duration)
+    check_scalar("divergence_velocity", scenario.divergence_velocity)
+
+    p = scenario.plant
+    for name in ("platform_mass", "load_mass", "cable1_mass", "cable2_mass"):
+        value = getattr(p, name)
+        if value is not None:
+            check_scalar(f"plant.{name}", value)
+    check_vector("plant.platform_inertia", p.platform_inertia, 3, positive=True)
+    if p.platform_inertia is not None:
+        Ixx, Iyy, Izz = p.platform_inertia
+        if Ixx + Iyy < Izz or Iyy + Izz < Ixx or Izz + Ixx < Iyy:
+            fail("plant.platform_inertia", "violates the triangle inequality of principal moments")
+
+    s = scenario.simulator
+    schemes = GetIntegrationSchemes()
+    if s.integration_scheme not in schemes:
+        fail(
+            "simulator.integration_scheme",
+            f"is {s.integration_scheme!r}; allowed values: {', '.join(schemes)}",
+        )
+    check_scalar("simulator.max_step_size", s.max_step_size)
+    check_scalar("simulator.accuracy", s.accuracy)
+
+
+def _scalar_checker(fail):
+    def check(field, value):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            fail(field, f"must be a positive finite number, got {value!r}")
+
+    return check

@@ -1,0 +1,120 @@
+"""Simulating a scenario's closed loop and summarizing the run."""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from drake_pfl.diagram import (
+    PLANT,
+    REFERENCE_LOGGER,
+    STATE_LOGGER,
+    VISUALIZER,
+    WRENCH_LOGGER,
+    build_diagram,
+    create_scenario_context,
+)
+from drake_pfl.kpis import peak, response_time
+from drake_pfl.scenario import Scenario
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    scenario: Scenario
+    t: np.ndarray  # (N,) [s]
+    q: np.ndarray  # (N, n) [rad]
+    v: np.ndarray  # (N, n) [rad/s]
+    u: np.ndarray  # (N, n_u) commanded wrench [N, N, N m]
+    x_ref: np.ndarray  # (N, 2n)
+    diverged: bool
+    reason: str  # why the run stopped early, or ""
+    sim_time_s: float
+    wall_time_s: float
+
+    def summary(self) -> dict:
+        """The figures of `summary.json` (NaN becomes null: "not settled")."""
+        mech = self.scenario.mechanism
+        nan_to_none = lambda a: [None if not np.isfinite(x) else float(x) for x in a]
+        return {
+            "scenario_model": self.scenario.model,
+            "controller": self.scenario.controller.mode,
+            "joints": list(mech.joints),
+            "wrench_components": list(mech.wrench_components),
+            "final_q": self.q[-1].tolist(),
+            "final_v": self.v[-1].tolist(),
+            "max_abs_u": np.abs(self.u).max(axis=0).tolist(),
+            "peak_q": peak(self.q).tolist(),
+            "response_time_s": nan_to_none(response_time(self.t, self.q)),
+            "diverged": self.diverged,
+            "reason": self.reason,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) -> SimulationResult:
+    """Runs the sampled closed loop of `scenario` for `t_final` (default: its duration).
+
+    A run whose state stops being finite or whose joint speed exceeds
+    `scenario.divergence_velocity`, or whose controller cannot act (ill-conditioned
+    model), is stopped there and reported with `diverged=True` and the reason.
+    """
+    t_final = scenario.duration if t_final is None else t_final
+    diagram = build_diagram(scenario, meshcat)
+    context = create_scenario_context(diagram, scenario)
+    plant = diagram.GetSubsystemByName(PLANT)
+    simulator = Simulator(diagram, context)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    v_max = scenario.divergence_velocity
+    status = {"reason": ""}
+
+    def monitor(root_context):
+        x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(root_context))
+        if not np.isfinite(x).all():
+            status["reason"] = f"state not finite at t = {root_context.get_time():.4f} s"
+        elif np.abs(x[plant.num_positions():]).max() > v_max:
+            status["reason"] = (
+                f"joint speed above divergence_velocity = {v_max} rad/s at "
+                f"t = {root_context.get_time():.4f} s"
+            )
+        else:
+            return EventStatus.Succeeded()
+        return EventStatus.ReachedTermination(diagram, status["reason"])
+
+    simulator.set_monitor(monitor)
+    visualizer = diagram.GetSubsystemByName(VISUALIZER) if meshcat is not None else None
+    if visualizer is not None:
+        visualizer.StartRecording()
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    try:
+        simulator.AdvanceTo(t_final)
+    except RuntimeError as e:
+        status["reason"] = f"stopped at t = {context.get_time():.4f} s: {e}"
+    wall = time.perf_counter() - wall_start
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+
+    def log(name):
+        return diagram.GetSubsystemByName(name).FindLog(context)
+
+    state, wrench, reference = log(STATE_LOGGER), log(WRENCH_LOGGER), log(REFERENCE_LOGGER)
+    n = plant.num_positions()
+    x = state.data().T
+    m = min(len(state.sample_times()), wrench.data().shape[1], reference.data().shape[1])
+    return SimulationResult(
+        scenario=scenario,
+        t=state.sample_times()[:m],
+        q=x[:m, :n],
+        v=x[:m, n:],
+        u=wrench.data().T[:m],
+        x_ref=reference.data().T[:m],
+        diverged=bool(status["reason"]),
+        reason=status["reason"],
+        sim_time_s=float(context.get_time()),
+        wall_time_s=wall,
+    )
+

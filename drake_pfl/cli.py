@@ -1,0 +1,153 @@
+"""drake-pfl: simulate, linearize and reproduce the paper's PFL control of a
+cable-suspended multirotor platform with an attached load."""
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from drake_pfl.io import save_npz, write_json, write_text
+from drake_pfl.pfl_controller import CONTROLLER_MODES, IllConditionedError
+from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
+
+DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
+# The paper's scenarios that `reproduce` runs, in order.
+PAPER_SCENARIOS = ("planar_2dof", "case_a", "case_b", "non_equilibrium")
+
+
+class CliError(Exception):
+    """A one-line reason for a non-zero exit."""
+
+
+def start_meshcat():
+    """Drake's Meshcat server, listening on loopback only."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    print(f"Meshcat listening at {meshcat.web_url()}", flush=True)
+    return meshcat
+
+
+def write_run(result, out: Path, *, meshcat=None) -> dict:
+    """summary.json, trajectory.npz and the two figures of one run into `out`."""
+    from drake_pfl.plotting import plot_joint_angles, plot_wrench
+
+    summary = result.summary()
+    write_json(out / "summary.json", summary)
+    save_npz(out / "trajectory.npz", t=result.t, q=result.q, v=result.v, u=result.u, x_ref=result.x_ref)
+    plot_joint_angles(result, out / "joint_angles.png")
+    plot_wrench(result, out / "wrench.png")
+    if meshcat is not None:
+        write_text(out / "meshcat.html", meshcat.StaticHtml())
+    return summary
+
+
+def cmd_simulate(args) -> int:
+    from drake_pfl.simulate import simulate
+
+    scenario = load_scenario(args.scenario, controller=args.controller)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise CliError(f"--duration must be positive, got {args.duration}")
+        scenario.duration = args.duration
+    out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem / scenario.controller.mode
+    meshcat = start_meshcat() if args.meshcat else None
+    result = simulate(scenario=scenario, meshcat=meshcat)
+    summary = write_run(result, out, meshcat=meshcat)
+    print(
+        f"{Path(args.scenario).name} [{scenario.controller.mode}]: {summary['sim_time_s']:.2f} s "
+        f"simulated in {summary['wall_time_s']:.2f} s; final |q| max "
+        f"{np.abs(result.q[-1]).max():.3g} rad; wrote {out}/"
+    )
+    if meshcat is not None:
+        print(f"replayable recording: {out / 'meshcat.html'}")
+        if sys.stdin.isatty():
+            input("Meshcat is showing the recording; press Enter to quit. ")
+    if result.diverged:
+        raise CliError(f"simulation diverged: {result.reason}")
+    return 0
+
+
+def cmd_linearize(args) -> int:
+    from drake_pfl.analysis import linearize
+
+    scenario = load_scenario(args.scenario, controller=args.controller)
+    result = linearize(scenario)
+    data = result.to_json()
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(f"{Path(args.scenario).name} [{result.controller}] at x* = {np.round(result.x_eq, 6)}")
+        print(f"  continuous poles (max Re = {data['continuous']['max_real']:.6g}):")
+        for z in result.poles:
+            print(f"    {z.real:+12.6f} {z.imag:+12.6f}j")
+        print(
+            f"  discrete eigenvalues at {1 / result.period:g} Hz: max |z| = "
+            f"{data['discrete']['max_abs']:.9f}"
+        )
+    if args.plot:
+        from drake_pfl.plotting import plot_poles
+
+        results = [
+            result if mode == result.controller else linearize(_with_mode(scenario, mode))
+            for mode in CONTROLLER_MODES
+        ]
+        plot_poles(results, Path(args.plot), title=f"Closed-loop poles, {Path(args.scenario).stem}")
+    return 0
+
+
+def _with_mode(scenario: Scenario, mode: str) -> Scenario:
+    return dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, mode=mode)
+    )
+
+
+def cmd_reproduce(args) -> int:
+    from drake_pfl.reproduce import reproduce
+
+    reproduce(Path(args.out), DIAGRAMS_DIR, PAPER_SCENARIOS)
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drake-pfl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("simulate", help="simulate a scenario's closed loop")
+    p.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    p.add_argument("--controller", choices=CONTROLLER_MODES, help="override controller.mode")
+    p.add_argument("--out", help="output folder (default results/SCENARIO/CONTROLLER)")
+    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument("--meshcat", action="store_true", help="show in Meshcat and save meshcat.html")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("linearize", help="closed-loop poles by Drake's Linearize")
+    p.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    p.add_argument("--controller", choices=CONTROLLER_MODES, help="override controller.mode")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--plot", help="draw the poles of both controllers into this PNG/PDF")
+    p.set_defaults(func=cmd_linearize)
+
+    p = sub.add_parser("reproduce", help="run the paper's scenarios and write a report")
+    p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.set_defaults(func=cmd_reproduce)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CliError, ScenarioError, IllConditionedError, FileNotFoundError) as e:
+        print(f"drake-pfl: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("drake-pfl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

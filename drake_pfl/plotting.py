@@ -1,0 +1,90 @@
+"""Figures in the style of the paper (matplotlib, written whole)."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drake_pfl.io import save_figure  # noqa: E402
+
+CONTROLLER_LABELS = {"pfl_s": "PFL-S (standard)", "pfl_c": "PFL-C (with coupling)"}
+CONTROLLER_COLORS = {"pfl_s": "tab:blue", "pfl_c": "tab:orange"}
+WRENCH_LABELS = {"fx": r"$F_x$", "fy": r"$F_y$", "tz": r"$\tau_z$"}
+
+
+def plot_joint_angles(result, path, *, title=None):
+    """Joint angles over time, actuated joints above, passive joints below (Fig. 5a)."""
+    mech = result.scenario.mechanism
+    ny = mech.num_outputs
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    groups = ((axes[0], range(ny), "actuated"), (axes[1], range(ny, len(mech.joints)), "passive"))
+    for ax, joints, kind in groups:
+        for i in joints:
+            (line,) = ax.plot(result.t, result.q[:, i], label=f"$q_{i + 1}$")
+            ax.plot(result.t, result.x_ref[:, i], "--", color=line.get_color(), lw=0.8)
+        ax.set_ylabel(f"{kind} joint angle [rad]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", ncol=3)
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(title or _title(result))
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_wrench(result, path, *, title=None):
+    """Commanded wrench over time: forces above, torque below (Fig. 5b)."""
+    components = result.scenario.mechanism.wrench_components
+    forces = [i for i, c in enumerate(components) if c != "tz"]
+    torques = [i for i, c in enumerate(components) if c == "tz"]
+    rows = [(forces, "force [N]")] + ([(torques, "torque [N m]")] if torques else [])
+    fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(7, 2.5 * len(rows) + 0.5))
+    axes = np.atleast_1d(axes)
+    for ax, (indices, unit) in zip(axes, rows):
+        for i in indices:
+            ax.plot(result.t, result.u[:, i], label=WRENCH_LABELS[components[i]])
+        ax.set_ylabel(f"commanded {unit}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(title or _title(result))
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def plot_poles(linearizations, path, *, title="Closed-loop poles"):
+    """Continuous-time poles of each controller (Fig. 4b): the whole spectrum and a zoom
+    on the imaginary axis."""
+    fig, (ax_all, ax_zoom) = plt.subplots(1, 2, figsize=(10, 4))
+    for lin in linearizations:
+        for ax in (ax_all, ax_zoom):
+            ax.plot(
+                lin.poles.real,
+                lin.poles.imag,
+                "x",
+                ms=8,
+                mew=2,
+                color=CONTROLLER_COLORS[lin.controller],
+                label=CONTROLLER_LABELS[lin.controller],
+            )
+    slow = np.concatenate([lin.poles[np.abs(lin.poles) < 10] for lin in linearizations])
+    if slow.size:
+        span = max(1.0, np.abs(slow.real).max(), np.abs(slow.imag).max()) * 1.2
+        ax_zoom.set_xlim(-span, 0.25 * span)
+        ax_zoom.set_ylim(-span, span)
+    for ax in (ax_all, ax_zoom):
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.axhline(0.0, color="k", lw=0.5, alpha=0.5)
+        ax.set_xlabel(r"Re(s) [1/s]")
+        ax.set_ylabel(r"Im(s) [rad/s]")
+        ax.grid(True, alpha=0.3)
+    ax_all.set_title(title)
+    ax_zoom.set_title("near the imaginary axis")
+    ax_zoom.legend(loc="lower left")
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def _title(result):
+    s = result.scenario
+    return f"{s.model}, {CONTROLLER_LABELS[s.controller.mode]}"

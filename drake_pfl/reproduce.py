@@ -1,0 +1,173 @@
+"""`drake-pfl reproduce`: the paper's scenarios, both controllers, figures, poles and a
+report that puts each result beside the paper's claim."""
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_pfl.io import write_json, write_text
+from drake_pfl.pfl_controller import CONTROLLER_MODES
+from drake_pfl.scenario import load_scenario
+
+# Paper, Table II (nominal row): response time of q4, q5 [s].
+PAPER_RESPONSE_TIME_Q4_Q5 = (8.33, 8.6)
+
+# Tolerances of the verdicts below.
+AXIS_TOL = 1e-6  # |Re s| of a pole "on the imaginary axis" [1/s]
+CONVERGED_TOL = 1e-3  # |q - q*| at the end of a run that "converges" [rad]
+OSCILLATING_MIN = 1e-2  # peak-to-peak of q over the last 5 s of one that "keeps oscillating"
+
+
+def imaginary_axis_poles(poles, tol=AXIS_TOL):
+    """Poles with |Re s| <= tol and Im s > 0 (one per conjugate pair)."""
+    poles = np.asarray(poles)
+    return poles[(np.abs(poles.real) <= tol) & (poles.imag > tol)]
+
+
+def pole_claims(name, mechanism, lins):
+    """Verdicts on the paper's stability claims (section III-C) for one scenario."""
+    claims = []
+    s, c = lins["pfl_s"], lins["pfl_c"]
+    on_axis = imaginary_axis_poles(s.poles)
+    others = s.poles[np.abs(s.poles.real) > AXIS_TOL]
+    want = mechanism.num_passive  # one pair per swing plane
+    claims.append(
+        dict(
+            scenario=name,
+            claim="PFL-S: a pair of poles per swing plane on the imaginary axis, the rest stable",
+            ours=f"{len(on_axis)} pair(s) at " + ", ".join(f"±{w.imag:.4f}j" for w in on_axis)
+            + f"; other poles max Re = {others.real.max():.4g}",
+            paper=f"{want} pair(s) on the axis",
+            match=bool(len(on_axis) == want and others.real.max() < 0),
+        )
+    )
+    claims.append(
+        dict(
+            scenario=name,
+            claim="PFL-C: every pole strictly in the left half plane",
+            ours=f"max Re = {c.poles.real.max():.4g} 1/s; 1 kHz loop max |z| = "
+            f"{np.abs(c.eigenvalues).max():.6f}",
+            paper="all in the left half plane",
+            match=bool(c.poles.real.max() < 0 and np.abs(c.eigenvalues).max() < 1),
+        )
+    )
+    return claims
+
+
+def run_claims(name, mechanism, results, x_eqs):
+    """Verdicts on the nonlinear responses of one scenario."""
+    n, ny = len(mechanism.joints), mechanism.num_outputs
+    claims = []
+    c = results["pfl_c"]
+    err = np.abs(c.q[-1] - x_eqs["pfl_c"][:n]).max()
+    claims.append(
+        dict(
+            scenario=name,
+            claim="PFL-C: everything converges",
+            ours=f"max |q - q*| = {err:.2e} rad at t = {c.t[-1]:.1f} s" + (" (diverged)" if c.diverged else ""),
+            paper="converges",
+            match=bool(not c.diverged and err < CONVERGED_TOL),
+        )
+    )
+    s = results["pfl_s"]
+    tail = s.t >= s.t[-1] - 5.0
+    p2p = np.ptp(s.q[tail], axis=0)
+    settled_c = np.abs(s.q[-1, ny:] - x_eqs["pfl_s"][ny:n]).max()
+    claims.append(
+        dict(
+            scenario=name,
+            claim="PFL-S: the load joints settle, the swing of cable 1 keeps oscillating",
+            ours=f"q_c error {settled_c:.2e} rad; peak-to-peak over the last 5 s of "
+            + ", ".join(f"{j} {a:.3g}" for j, a in zip(mechanism.joints, p2p))
+            + (" (diverged)" if s.diverged else ""),
+            paper="q_c settle, q_a oscillate",
+            match=bool(
+                not s.diverged
+                and settled_c < CONVERGED_TOL
+                and p2p[: mechanism.num_passive].min() > OSCILLATING_MIN
+            ),
+        )
+    )
+    return claims
+
+
+def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
+    from drake_pfl.analysis import linearize
+    from drake_pfl.cli import write_run
+    from drake_pfl.plotting import plot_poles
+    from drake_pfl.simulate import simulate
+
+    start = time.perf_counter()
+    claims, kpis = [], []
+    steps = len(names) * (len(CONTROLLER_MODES) + 1)
+    step = 0
+
+    def progress(text):
+        nonlocal step
+        step += 1
+        print(f"[{step}/{steps}] {text} ({time.perf_counter() - start:.1f} s)", flush=True)
+
+    for name in names:
+        base = load_scenario(scenario_dir / f"{name}.yaml")
+        mech = base.mechanism
+        scenarios = {
+            mode: dataclasses.replace(base, controller=dataclasses.replace(base.controller, mode=mode))
+            for mode in CONTROLLER_MODES
+        }
+        lins = {mode: linearize(s) for mode, s in scenarios.items()}
+        write_json(out / name / "poles.json", {m: lin.to_json() for m, lin in lins.items()})
+        plot_poles(list(lins.values()), out / name / "poles.png", title=f"Closed-loop poles, {name}")
+        progress(f"{name}: poles of both controllers")
+        equilibrium = not np.any(base.x_ref())
+        if equilibrium:
+            claims += pole_claims(name, mech, lins)
+        results = {}
+        for mode, scenario in scenarios.items():
+            results[mode] = result = simulate(scenario=scenario)
+            summary = write_run(result, out / name / mode)
+            kpis.append(dict(scenario=name, controller=mode, **{k: summary[k] for k in ("response_time_s", "peak_q", "max_abs_u", "diverged", "wall_time_s")}))
+            progress(f"{name} [{mode}]: {summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s")
+        claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
+        if name == "case_a":
+            rt = results["pfl_c"].summary()["response_time_s"][3:5]
+            claims.append(
+                dict(
+                    scenario=name,
+                    claim="PFL-C response time of q4, q5 (1 % band), nominal",
+                    ours=", ".join("not settled" if r is None else f"{r:.2f} s" for r in rt),
+                    paper=", ".join(f"{r} s" for r in PAPER_RESPONSE_TIME_Q4_Q5),
+                    match=None,  # reported for comparison, not a pass/fail claim
+                )
+            )
+
+    write_json(out / "claims.json", {"claims": claims, "runs": kpis})
+    write_text(out / "report.md", _report(claims, kpis, time.perf_counter() - start))
+    matched = sum(1 for c in claims if c["match"] is True)
+    judged = sum(1 for c in claims if c["match"] is not None)
+    print(f"{matched} of {judged} claims reproduced; report: {out / 'report.md'} "
+          f"(total {time.perf_counter() - start:.1f} s)")
+    return claims
+
+
+def _report(claims, runs, seconds):
+    verdict = {True: "matches", False: "**differs**", None: "compare"}
+    lines = [
+        "# drake-pfl: the paper's results reproduced",
+        "",
+        "| scenario | claim | ours | paper | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {c['scenario']} | {c['claim']} | {c['ours']} | {c['paper']} | {verdict[c['match']]} |"
+        for c in claims
+    ]
+    lines += ["", "## Runs", "", "| scenario | controller | response time [s] | max abs u | diverged | wall [s] |", "|---|---|---|---|---|---|"]
+    fmt = lambda xs: ", ".join("–" if x is None else f"{x:.3g}" for x in xs)
+    lines += [
+        f"| {r['scenario']} | {r['controller']} | {fmt(r['response_time_s'])} | {fmt(r['max_abs_u'])} | {r['diverged']} | {r['wall_time_s']:.2f} |"
+        for r in runs
+    ]
+    lines += ["", f"Total time {seconds:.1f} s. Each run's figures and data are in SCENARIO/CONTROLLER/.", ""]
+    return "\n".join(lines)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_pfl.io import save_npz, write_json, write_text
-from drake_pfl.pfl_controller import CONTROLLER_MODES, IllConditionedError
+from drake_pfl.pfl_controller import CONTROLLER_MODES, ControllerError
 from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CliError, ScenarioError, IllConditionedError, FileNotFoundError) as e:
+    except (CliError, ScenarioError, ControllerError, FileNotFoundError) as e:
         print(f"drake-pfl: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -164,15 +164,31 @@ def apply_plant_parameters(plant, plant_context, params: PlantParameters) -> Non
         )
 
 
-def calc_wrench_jacobian(plant, plant_context, mechanism: Mechanism) -> np.ndarray:
+class WrenchJacobian:
     """J_u (n_u x n): maps v to [v_x along x_C, v_y along y_C, w_z about z_C] of the
-    platform (rows as in `mechanism.wrench_components`), so that tau = J_u^T u."""
-    J = plant.CalcJacobianSpatialVelocity(
-        plant_context,
-        JacobianWrtVariable.kV,
-        plant.GetBodyByName(PLATFORM_BODY).body_frame(),
-        np.zeros(3),
-        plant.world_frame(),
-        plant.GetFrameByName(WRENCH_FRAME),
-    )
-    return J[mechanism.jacobian_rows, :]
+    platform (rows as in `mechanism.wrench_components`), so that tau = J_u^T u.
+    Construct once per plant; call with a context of that plant."""
+
+    def __init__(self, plant, mechanism: Mechanism):
+        self._plant = plant
+        self._platform_frame = plant.GetBodyByName(PLATFORM_BODY).body_frame()
+        self._wrench_frame = plant.GetFrameByName(WRENCH_FRAME)
+        self._world_frame = plant.world_frame()
+        self._rows = np.array(mechanism.jacobian_rows)
+        self._p_PoPo_P = np.zeros(3)
+
+    def __call__(self, plant_context) -> np.ndarray:
+        J = self._plant.CalcJacobianSpatialVelocity(
+            plant_context,
+            JacobianWrtVariable.kV,
+            self._platform_frame,
+            self._p_PoPo_P,
+            self._world_frame,
+            self._wrench_frame,
+        )
+        return J[self._rows]
+
+
+def calc_wrench_jacobian(plant, plant_context, mechanism: Mechanism) -> np.ndarray:
+    """J_u of `plant` at `plant_context`; see WrenchJacobian."""
+    return WrenchJacobian(plant, mechanism)(plant_context)

@@ -24,7 +24,7 @@ from pydrake.math import inv as drake_inv
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_pfl.model import calc_wrench_jacobian, get_mechanism, make_plant
+from drake_pfl.model import WrenchJacobian, get_mechanism, make_plant
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
 
@@ -72,8 +72,12 @@ def resolve_gains(params: PflControllerParams, mechanism) -> dict[str, np.ndarra
     return gains
 
 
-class IllConditionedError(RuntimeError):
-    """The PFL law cannot be evaluated: a matrix it inverts is (nearly) singular."""
+class ControllerError(RuntimeError):
+    """The PFL law cannot be evaluated at this input."""
+
+
+class IllConditionedError(ControllerError):
+    """A matrix the PFL law inverts is (nearly) singular."""
 
 
 @TemplateSystem.define("PflController_", T_list=(float, AutoDiffXd))
@@ -99,6 +103,7 @@ def PflController_(T):
             plant = make_plant(mechanism)
             self._plant = plant if T == float else plant.ToAutoDiffXd()
             self._plant_context = self._plant.CreateDefaultContext()
+            self._wrench_jacobian = WrenchJacobian(self._plant, mechanism)
             n = self._plant.num_positions()
             self._n = n
             self._ny = mechanism.num_outputs
@@ -138,9 +143,13 @@ def PflController_(T):
             """u for the state x = (q, v) and reference x_ref = (q_ref, v_ref)."""
             n, ny, nc = self._n, self._ny, self._nc
             plant, context = self._plant, self._plant_context
+            if T == float and not (np.isfinite(x).all() and np.isfinite(x_ref).all()):
+                raise ControllerError(
+                    f"PflController: non-finite state x = {x} or reference x_ref = {x_ref}"
+                )
             plant.SetPositionsAndVelocities(context, x)
             Minv = drake_inv(plant.CalcMassMatrix(context))
-            J_u = calc_wrench_jacobian(plant, context, self._mechanism)
+            J_u = self._wrench_jacobian(context)
             x_err = x - x_ref
             y_err, yd_err = x_err[:ny], x_err[n : n + ny]
             qc_err, qcd_err = x_err[ny:n], x_err[n + ny :]
@@ -166,7 +175,7 @@ def PflController_(T):
                 v_a = v_a + lambda_c_G_inv @ (lambda_c @ pd_y)  # eq:qa_ref_bar
             u = G @ v_a + R  # u:proposed
             if T == float and not np.isfinite(u).all():
-                raise IllConditionedError(
+                raise ControllerError(
                     f"PflController: non-finite wrench {u} at x = {x}, x_ref = {x_ref}"
                 )
             return u

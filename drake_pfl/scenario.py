@@ -100,7 +100,7 @@ def load_scenario(path, *, controller: str | None = None) -> Scenario:
     _check_keys(raw, Scenario, "", path)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text) if raw else Scenario()
-    except RuntimeError as e:
+    except (RuntimeError, ValueError, TypeError) as e:
         raise ScenarioError(f"{path}: {e}") from None
     if controller is not None:
         scenario.controller.mode = controller
@@ -119,6 +119,8 @@ def _fields_of(schema) -> dict[str, typing.Any] | None:
 
 
 def _check_keys(raw: dict, schema, prefix: str, path) -> None:
+    """Unknown keys and values of the wrong kind, named by their field path (Drake's
+    loader would say less)."""
     fields = _fields_of(schema)
     for key, value in raw.items():
         name = f"{prefix}{key}"
@@ -129,13 +131,40 @@ def _check_keys(raw: dict, schema, prefix: str, path) -> None:
                 + f": {', '.join(fields)}"
             )
         sub = fields[key]
-        args = [a for a in typing.get_args(sub) if a is not type(None)]
-        if len(args) == 1 and _fields_of(args[0]) is not None:
-            sub = args[0]
+        args = typing.get_args(sub)
+        optional = type(None) in args
+        if optional:
+            (sub,) = [a for a in args if a is not type(None)]
+        if value is None and optional:
+            continue
         if _fields_of(sub) is not None:
             if not isinstance(value, dict):
                 raise ScenarioError(f"{path}: field {name!r} must be a mapping")
             _check_keys(value, sub, name + ".", path)
+        elif not _is_kind(value, sub):
+            raise ScenarioError(f"{path}: field {name!r} must be {_KIND_NAMES.get(sub, sub)}, got {value!r}")
+
+
+_KIND_NAMES = {
+    float: "a number",
+    int: "an integer",
+    bool: "true or false",
+    str: "a string",
+    list[float]: "a list of numbers",
+}
+
+
+def _is_kind(value, kind) -> bool:
+    if typing.get_origin(kind) is list:
+        (item,) = typing.get_args(kind)
+        return isinstance(value, list) and all(_is_kind(v, item) for v in value)
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind in (bool, str):
+        return isinstance(value, kind)
+    return True
 
 
 def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:

@@ -68,9 +68,15 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(scenario.simulator, simulator)
     v_max = scenario.divergence_velocity
-    status = {"reason": ""}
+    status = {"reason": "", "next_check": 0.0}
+    check_period = 0.01  # [s] of simulated time between divergence checks
+    succeeded = EventStatus.Succeeded()
 
     def monitor(root_context):
+        t = root_context.get_time()
+        if t < status["next_check"]:
+            return succeeded
+        status["next_check"] = t + check_period
         x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(root_context))
         if not np.isfinite(x).all():
             status["reason"] = f"state not finite at t = {root_context.get_time():.4f} s"
@@ -80,7 +86,7 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
                 f"t = {root_context.get_time():.4f} s"
             )
         else:
-            return EventStatus.Succeeded()
+            return succeeded
         return EventStatus.ReachedTermination(diagram, status["reason"])
 
     simulator.set_monitor(monitor)

@@ -1,0 +1,123 @@
+"""Drake's Linearize of the closed loop: finite differences, poles, the paper's claims."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import InputPortSelection, OutputPortSelection
+from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+from drake_pfl.analysis import find_equilibrium, linearize
+from drake_pfl.diagram import PLANT, build_diagram, create_scenario_context
+from drake_pfl.scenario import Scenario, load_scenario
+from test_model import G, L1, L2, M_C2, M_L
+
+NO_PORTS = dict(
+    input_port_index=InputPortSelection.kNoInput, output_port_index=OutputPortSelection.kNoOutput
+)
+
+
+def scenario(model="suspended_platform", mode="pfl_c", **kw):
+    s = Scenario(model=model, **kw)
+    s.controller.mode = mode
+    return s
+
+
+def zero_dynamics_frequency():
+    """PFL-S holds q_c = 0: the load and cable 2 swing as a rigid pendulum hinged at the
+    accelerating platform. Their moment balance about the hinge,
+    (I_h + m r L1) qddot_a + m r g q_a = 0, gives omega^2 = m r g / (I_h + m r L1)."""
+    m_r = M_L * L2 + M_C2 * L2 / 2
+    I_h = M_L * L2**2 + M_C2 * L2**2 / 3
+    return np.sqrt(m_r * G / (I_h + m_r * L1))
+
+
+def closed_loop_derivative(s, x):
+    diagram = build_diagram(s, sampled=False)
+    context = create_scenario_context(diagram, s, x)
+    return diagram.EvalTimeDerivatives(context).get_vector().CopyToVector()
+
+
+@pytest.mark.parametrize("mode", ["pfl_s", "pfl_c"])
+@pytest.mark.parametrize("model", ["suspended_platform", "planar_double_pendulum"])
+def test_linearize_agrees_with_central_finite_differences(model, mode):
+    s = scenario(model, mode)
+    n = s.num_joints
+    rng = np.random.default_rng(3)
+    x = np.concatenate((rng.uniform(-0.4, 0.4, n), rng.uniform(-0.5, 0.5, n)))
+    diagram = build_diagram(s, sampled=False)
+    A = FirstOrderTaylorApproximation(diagram, create_scenario_context(diagram, s, x), **NO_PORTS).A()
+    h = 1e-6
+    A_fd = np.column_stack(
+        [
+            (closed_loop_derivative(s, x + h * e) - closed_loop_derivative(s, x - h * e)) / (2 * h)
+            for e in np.eye(2 * n)
+        ]
+    )
+    np.testing.assert_allclose(A, A_fd, rtol=1e-5, atol=1e-6 * np.abs(A).max())
+
+
+@pytest.mark.parametrize("model", ["suspended_platform", "planar_double_pendulum"])
+def test_standard_pfl_has_one_imaginary_axis_pair_per_swing_plane(model):
+    lin = linearize(scenario(model, "pfl_s"))
+    n_pairs = scenario(model).mechanism.num_passive
+    on_axis = lin.poles[np.abs(lin.poles.real) < 1e-6]
+    assert len(on_axis) == 2 * n_pairs
+    # at the frequency of the zero dynamics, derived by hand
+    np.testing.assert_allclose(np.abs(on_axis.imag), zero_dynamics_frequency(), rtol=1e-6)
+    others = lin.poles[np.abs(lin.poles.real) >= 1e-6]
+    assert others.real.max() < -2.0
+    # The 1 kHz loop keeps them on (or within 1e-6 of) the unit circle.
+    assert abs(np.abs(lin.eigenvalues).max() - 1.0) < 1e-6
+
+
+@pytest.mark.parametrize("model", ["suspended_platform", "planar_double_pendulum"])
+def test_pfl_with_coupling_moves_every_pole_into_the_left_half_plane(model):
+    lin = linearize(scenario(model, "pfl_c"))
+    assert lin.poles.real.max() < -0.5
+    assert np.abs(lin.eigenvalues).max() < 1.0 - 1e-4
+    # The coupling moves the load's pair off -25 +- 39.7j onto the real axis, in opposite
+    # directions (paper section III-C).
+    real = np.sort(lin.poles[np.abs(lin.poles.imag) < 1e-9].real)
+    assert real[0] < -100.0 and -25.0 < real[-1] < 0.0
+
+
+def test_discrete_eigenvalues_agree_with_continuous_poles_at_1khz():
+    lin = linearize(scenario())
+    slow = lin.poles[np.abs(lin.poles) < 50]
+    z = np.exp(slow * lin.period)
+    for zi in z:
+        assert np.abs(lin.eigenvalues - zi).min() < 1e-4
+
+
+def test_continuous_poles_equal_open_loop_plant_closed_with_controller_gain():
+    """The closed-loop A from Linearize equals A_p + B_p K from the pieces."""
+    from pydrake.systems.primitives import Linearize
+
+    from drake_pfl.diagram import build_open_loop
+
+    s = scenario()
+    lin = linearize(s)
+    open_loop = build_open_loop(s)
+    context = create_scenario_context(open_loop, s, lin.x_eq)
+    open_loop.GetInputPort("wrench").FixValue(context, lin.u_eq)
+    plant = Linearize(
+        open_loop, context,
+        input_port_index=open_loop.GetInputPort("wrench").get_index(),
+        output_port_index=OutputPortSelection.kNoOutput,
+    )
+    np.testing.assert_allclose(plant.A() + plant.B() @ lin.K, lin.A, rtol=1e-9, atol=1e-9)
+
+
+def test_non_equilibrium_set_point_equilibrium_has_the_load_plumb(diagrams_dir):
+    s = load_scenario(diagrams_dir / "non_equilibrium.yaml")
+    x_eq = find_equilibrium(s)
+    assert np.abs(x_eq[:5] - s.x_ref()[:5]).max() < 0.02
+    diagram = build_diagram(s, sampled=False)
+    context = create_scenario_context(diagram, s, x_eq)
+    plant = diagram.GetSubsystemByName(PLANT)
+    tau_g = plant.CalcGravityGeneralizedForces(plant.GetMyContextFromRoot(context))
+    assert np.abs(tau_g[3:]).max() < 1e-9  # no gravity torque on the passive joints
+    assert np.abs(closed_loop_derivative(s, x_eq)).max() < 1e-9
+    lin = linearize(s)
+    assert lin.poles.real.max() < -0.3

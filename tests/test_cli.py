@@ -1,0 +1,79 @@
+"""The command line: files and JSON it produces, exit status on bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drake_pfl.cli import main
+from drake_pfl.reproduce import reproduce
+
+
+def test_simulate_writes_summary_trajectory_and_plots(diagrams_dir, tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", str(diagrams_dir / "case_a.yaml"), "--controller", "pfl_s", "--duration", "0.5", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "pfl_s"
+    for key in ("final_q", "final_v", "max_abs_u", "peak_q", "response_time_s"):
+        assert len(summary[key]) == (3 if key == "max_abs_u" else 5), key
+    assert summary["diverged"] is False
+    assert summary["sim_time_s"] == pytest.approx(0.5)
+    assert summary["wall_time_s"] > 0
+    data = np.load(out / "trajectory.npz")
+    assert data["q"].shape == (501, 5) and data["u"].shape == (501, 3) and data["t"][-1] == pytest.approx(0.5)
+    np.testing.assert_allclose(data["q"][-1], summary["final_q"])
+    for png in ("joint_angles.png", "wrench.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "wrote" in capsys.readouterr().out
+    assert not list(out.glob(".*")), "temporary files left behind"
+
+
+def test_simulate_with_meshcat_saves_a_recording(diagrams_dir, tmp_path):
+    out = tmp_path / "mc"
+    assert main(["simulate", str(diagrams_dir / "planar_2dof.yaml"), "--duration", "0.2", "--out", str(out), "--meshcat"]) == 0
+    html = (out / "meshcat.html").read_text()
+    assert "<html" in html.lower() and "animation" in html.lower()
+
+
+def test_linearize_json(diagrams_dir, tmp_path, capsys):
+    plot = tmp_path / "poles.png"
+    assert main(["linearize", str(diagrams_dir / "planar_2dof.yaml"), "--controller", "pfl_s", "--json", "--plot", str(plot)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["controller"] == "pfl_s"
+    assert len(data["continuous"]["poles"]) == 4 and len(data["discrete"]["eigenvalues"]) == 4
+    assert abs(data["continuous"]["max_real"]) < 1e-6  # the imaginary-axis pair
+    assert data["discrete"]["max_abs"] == pytest.approx(1.0, abs=1e-6)
+    assert plot.stat().st_size > 10_000
+
+
+def test_bad_input_exits_nonzero_with_one_line(diagrams_dir, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("controller:\n  Kpy: [1, 2]\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "drake_pfl.cli", "simulate", str(bad), "--out", str(tmp_path / "x")],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "field 'controller.Kpy' has 2 entries" in lines[0]
+
+
+def test_diverged_simulation_exits_nonzero(diagrams_dir, tmp_path, capsys):
+    slow = tmp_path / "slow.yaml"
+    slow.write_text((diagrams_dir / "case_a.yaml").read_text() + "controller:\n  rate_hz: 20\nduration: 10\n")
+    out = tmp_path / "d"
+    assert main(["simulate", str(slow), "--out", str(out)]) == 1
+    assert "simulation diverged" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text())["diverged"] is True
+
+
+def test_reproduce_reports_every_claim_with_a_verdict(diagrams_dir, tmp_path, capsys):
+    claims = reproduce(tmp_path, diagrams_dir, ["planar_2dof"])
+    assert len(claims) == 4 and all(c["match"] is True for c in claims)
+    report = (tmp_path / "report.md").read_text()
+    assert report.count("| planar_2dof |") >= 4 and "matches" in report
+    assert (tmp_path / "planar_2dof" / "poles.png").exists()
+    assert (tmp_path / "planar_2dof" / "pfl_s" / "summary.json").exists()

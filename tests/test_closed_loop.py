@@ -1,0 +1,83 @@
+"""Nonlinear closed-loop runs of the paper's scenarios (30 s each, a few seconds of wall time)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_pfl.analysis import find_equilibrium
+from drake_pfl.diagram import CONTROLLER, PLANT, build_diagram, create_scenario_context
+from drake_pfl.scenario import load_scenario
+from drake_pfl.simulate import simulate
+
+
+def run(diagrams_dir, name, mode, **changes):
+    s = load_scenario(diagrams_dir / f"{name}.yaml", controller=mode)
+    return simulate(scenario=dataclasses.replace(s, **changes))
+
+
+@pytest.mark.parametrize("name", ["case_a", "case_b", "planar_2dof"])
+def test_pfl_with_coupling_converges(diagrams_dir, name):
+    r = run(diagrams_dir, name, "pfl_c")
+    assert not r.diverged, r.reason
+    assert r.t[-1] == pytest.approx(30.0)
+    assert np.abs(r.q[-1]).max() < 1e-3
+    assert np.abs(r.v[-1]).max() < 1e-3
+    # it did start away from the equilibrium
+    assert np.abs(r.q[0]).max() >= 0.2
+
+
+@pytest.mark.parametrize("name", ["case_a", "planar_2dof"])
+def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name):
+    r = run(diagrams_dir, name, "pfl_s")
+    assert not r.diverged, r.reason
+    ny, nc = r.scenario.mechanism.num_outputs, r.scenario.mechanism.num_passive
+    last = r.t >= r.t[-1] - 5.0
+    assert np.abs(r.q[last, ny:]).max() < 1e-3  # q4, q5 settle
+    swing = np.ptp(r.q[last, :nc], axis=0)  # q1, q2 keep oscillating
+    assert swing.min() > 0.05
+
+
+def test_non_equilibrium_set_point_is_held(diagrams_dir):
+    r = run(diagrams_dir, "non_equilibrium", "pfl_c")
+    assert not r.diverged, r.reason
+    x_eq = find_equilibrium(r.scenario)
+    assert np.abs(r.q[-1] - x_eq[:5]).max() < 1e-3
+    assert np.abs(r.q[-1] - r.scenario.x_ref()[:5]).max() < 0.02
+    assert np.abs(r.v[-1]).max() < 1e-3
+
+
+def test_simulated_plant_takes_scenario_parameters_controller_keeps_nominal(diagrams_dir):
+    s = load_scenario(diagrams_dir / "case_a.yaml")
+    heavy = dataclasses.replace(s, plant=dataclasses.replace(s.plant, load_mass=20.4))
+    masses = []
+    for scenario in (s, heavy):
+        diagram = build_diagram(scenario)
+        context = create_scenario_context(diagram, scenario)
+        plant = diagram.GetSubsystemByName(PLANT)
+        masses.append(plant.CalcTotalMass(plant.GetMyContextFromRoot(context)))
+        controller = diagram.GetSubsystemByName(CONTROLLER)
+        assert controller._plant.CalcTotalMass(controller._plant_context) == pytest.approx(5.71)
+    assert masses[1] - masses[0] == pytest.approx(20.4 - 1.4)
+    # and the heavier load changes the response
+    a = simulate(scenario=s, t_final=2.0)
+    b = simulate(scenario=heavy, t_final=2.0)
+    assert np.abs(a.q[-1] - b.q[-1]).max() > 1e-3
+
+
+def test_a_diverging_run_is_stopped_and_reported(diagrams_dir):
+    # A 20 Hz controller with the 1 kHz gains is unstable: the run must say so.
+    s = load_scenario(diagrams_dir / "case_a.yaml")
+    s.controller.rate_hz = 20.0
+    r = simulate(scenario=s, t_final=10.0)
+    assert r.diverged
+    assert "divergence_velocity" in r.reason or "not finite" in r.reason or "stopped" in r.reason
+    assert r.sim_time_s < 10.0
+    assert np.isfinite(r.q).all()
+
+
+def test_logs_hold_state_wrench_and_reference_at_the_controller_rate(diagrams_dir):
+    r = run(diagrams_dir, "case_a", "pfl_c", duration=0.2)
+    assert r.q.shape == (201, 5) and r.u.shape == (201, 3) and r.x_ref.shape == (201, 10)
+    np.testing.assert_allclose(np.diff(r.t), 1e-3, rtol=1e-9)
+    np.testing.assert_allclose(r.q[0], [0.1, 0.2, 0.4, -0.1, -0.2])

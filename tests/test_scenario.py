@@ -1,0 +1,81 @@
+"""Scenario files: the shipped ones load; each kind of bad file names its field."""
+
+import math
+
+import pytest
+
+from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
+
+SHIPPED = ["case_a", "case_b", "non_equilibrium", "planar_2dof"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_load(diagrams_dir, name):
+    s = load_scenario(diagrams_dir / f"{name}.yaml")
+    assert s.controller.rate_hz == 1000.0
+    assert s.simulator.integration_scheme == "runge_kutta3"
+    assert s.simulator.max_step_size <= 1e-3
+    assert len(s.q0()) == s.num_joints
+
+
+def test_case_a_values(diagrams_dir):
+    s = load_scenario(diagrams_dir / "case_a.yaml")
+    assert s.q0().tolist() == [0.1, 0.2, 0.4, -0.1, -0.2]
+    assert s.v0().tolist() == [0.0] * 5
+    assert s.model == "suspended_platform" and s.controller.mode == "pfl_c"
+
+
+def test_controller_override(diagrams_dir):
+    assert load_scenario(diagrams_dir / "case_a.yaml", controller="pfl_s").controller.mode == "pfl_s"
+
+
+def write(tmp_path, text):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("initial_sate:\n  q: [0, 0, 0, 0, 0]\n", r"unknown field 'initial_sate'; allowed fields: model, plant"),
+        ("controller:\n  Kp: [1, 2, 3]\n", r"unknown field 'controller.Kp'; allowed fields of 'controller': mode, Kpy"),
+        ("simulator:\n  scheme: rk4\n", r"unknown field 'simulator.scheme'.*integration_scheme"),
+        ("initial_state:\n  q: [0.1, 0.2]\n", r"field 'initial_state.q' has 2 entries; suspended_platform needs 5"),
+        ("controller:\n  Kpc: [2200]\n", r"field 'controller.Kpc' has 1 entries; suspended_platform needs 2"),
+        ("controller:\n  Kpy: [4230, -1, 30]\n", r"field 'controller.Kpy' must be positive, got -1"),
+        ("controller:\n  Kdy: [3950, .nan, 10]\n", r"field 'controller.Kdy' has a non-finite entry nan"),
+        ("controller:\n  Kdc: [50, .inf]\n", r"field 'controller.Kdc' has a non-finite entry inf"),
+        ("controller:\n  mode: lqr\n", r"field 'controller.mode' is 'lqr'; allowed values: pfl_s, pfl_c"),
+        ("controller:\n  rate_hz: 0\n", r"field 'controller.rate_hz' must be a positive finite number"),
+        ("model: triple_pendulum\n", r"field 'model' is 'triple_pendulum'; allowed values: planar_double_pendulum, suspended_platform"),
+        ("simulator:\n  integration_scheme: rk4\n", r"field 'simulator.integration_scheme' is 'rk4'; allowed values: .*runge_kutta3"),
+        ("duration: -3\n", r"field 'duration' must be a positive finite number, got -3"),
+        ("plant:\n  load_mass: 0\n", r"field 'plant.load_mass' must be a positive finite number"),
+        ("plant:\n  platform_inertia: [1, 1, 5]\n", r"field 'plant.platform_inertia' violates the triangle inequality"),
+        ("duration: soon\n", r"field 'duration' must be a number, got 'soon'"),
+        ("initial_state:\n  q: [0, a, 0, 0, 0]\n", r"field 'initial_state.q' must be a list of numbers"),
+        ("controller:\n  compensation: maybe\n", r"field 'controller.compensation' must be true or false"),
+        ("initial_state: [1, 2]\n", r"field 'initial_state' must be a mapping"),
+        ("- 1\n- 2\n", r"expected a mapping of scenario fields"),
+        ("controller: {mode: pfl_c\n", r"not valid YAML"),
+    ],
+)
+def test_bad_scenario_files_name_the_field(tmp_path, text, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(write(tmp_path, text))
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match=r"scenario file .*nowhere.yaml not found"):
+        load_scenario(tmp_path / "nowhere.yaml")
+
+
+def test_planar_model_needs_planar_lengths(tmp_path):
+    with pytest.raises(ScenarioError, match=r"'initial_state.q' has 5 entries; planar_double_pendulum needs 2"):
+        load_scenario(write(tmp_path, "model: planar_double_pendulum\ninitial_state:\n  q: [0, 0, 0, 0, 0]\n"))
+
+
+def test_empty_file_is_the_default_scenario(tmp_path):
+    s = load_scenario(write(tmp_path, ""))
+    assert s.model == Scenario().model and math.isclose(s.duration, 30.0)

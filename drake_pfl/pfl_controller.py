@@ -114,8 +114,15 @@ def PflController_(T):
                     "outputs; lambda_c G cannot be inverted"
                 )
             gains = resolve_gains(params, mechanism)
-            self._Kpy, self._Kdy = gains["Kpy"], gains["Kdy"]
-            self._Kpc, self._Kdc = gains["Kpc"], gains["Kdc"]
+            ny, nc = self._ny, self._nc
+            # PD terms as matrices on the state error x~ = (q~, qdot~):
+            #   K_y x~ = K_py y~ + K_dy ydot~,   K_c x~ = K_pc q_c~ + K_dc qdot_c~.
+            self._K_y = np.zeros((ny, 2 * n))
+            self._K_y[:, :ny] = np.diag(gains["Kpy"])
+            self._K_y[:, n : n + ny] = np.diag(gains["Kdy"])
+            self._K_c = np.zeros((nc, 2 * n))
+            self._K_c[:, ny:n] = np.diag(gains["Kpc"])
+            self._K_c[:, n + ny :] = np.diag(gains["Kdc"])
             self._coupling = params.mode == "pfl_c"
             self._compensation = params.compensation
             self._max_cond = params.max_condition_number
@@ -141,34 +148,30 @@ def PflController_(T):
 
         def CalcWrench(self, x, x_ref):
             """u for the state x = (q, v) and reference x_ref = (q_ref, v_ref)."""
-            n, ny, nc = self._n, self._ny, self._nc
+            ny, nc = self._ny, self._nc
             plant, context = self._plant, self._plant_context
-            if T == float and not (np.isfinite(x).all() and np.isfinite(x_ref).all()):
+            x_err = x - x_ref  # (y~, q_c~, ydot~, qdot_c~)
+            if T == float and not np.isfinite(x_err).all():
                 raise ControllerError(
                     f"PflController: non-finite state x = {x} or reference x_ref = {x_ref}"
                 )
             plant.SetPositionsAndVelocities(context, x)
             Minv = drake_inv(plant.CalcMassMatrix(context))
-            J_u = self._wrench_jacobian(context)
-            x_err = x - x_ref
-            y_err, yd_err = x_err[:ny], x_err[n : n + ny]
-            qc_err, qcd_err = x_err[ny:n], x_err[n + ny :]
-
-            Minv_JT = Minv @ J_u.T
+            Minv_JT = Minv @ self._wrench_jacobian(context).T
             Lambda_y = self._inv_checked(Minv_JT[:ny], "Lambda_y^-1 = B^T M^-1 J_u^T", x)
             lambda_c = Minv_JT[ny:]  # eq:extract
             G = Lambda_y[:, :nc]  # eq:u_2
-            pd_y = -self._Kdy * yd_err - self._Kpy * y_err
-            R = pd_y  # eq:u_2, with mu_y + rho_y added when compensating
-            rhs_c = -self._Kdc * qcd_err - self._Kpc * qc_err
+            pd_y = -(self._K_y @ x_err)  # -K_dy ydot~ - K_py y~
+            pd_c = -(self._K_c @ x_err)  # -K_dc qdot_c~ - K_pc q_c~
             if self._compensation:
-                Minv_Cv = Minv @ plant.CalcBiasTerm(context)  # M^-1 C(q, qdot) qdot
-                Minv_g = Minv @ -plant.CalcGravityGeneralizedForces(context)  # M^-1 g(q)
-                mu_y = Lambda_y @ Minv_Cv[:ny]  # eq:dyn_y_pd+_var
-                rho_y = Lambda_y @ Minv_g[:ny]
-                mu_c, rho_c = Minv_Cv[ny:], Minv_g[ny:]  # eq:extract
-                R = R + mu_y + rho_y
-                rhs_c = rhs_c + mu_c + rho_c
+                # M^-1 (C(q, qdot) qdot + g(q)); Drake's gravity generalized force is -g.
+                Minv_h = Minv @ (plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context))
+                mu_rho_y = Lambda_y @ Minv_h[:ny]  # mu_y + rho_y, eq:dyn_y_pd+_var
+                mu_rho_c = Minv_h[ny:]  # mu_c + rho_c, eq:extract
+                R = mu_rho_y + pd_y  # eq:u_2
+                rhs_c = mu_rho_c + pd_c
+            else:  # the experiments' law: mu and rho dropped
+                R, rhs_c = pd_y, pd_c
             lambda_c_G_inv = self._inv_checked(lambda_c @ G, "lambda_c G", x)
             v_a = lambda_c_G_inv @ (rhs_c - lambda_c @ R)  # eq:qa_ref
             if self._coupling:

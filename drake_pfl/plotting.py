@@ -52,6 +52,23 @@ def plot_wrench(result, path, *, title=None):
     plt.close(fig)
 
 
+def plot_comparison(results, path, *, title=None):
+    """Each joint under both controllers (Fig. 4a): `results` maps mode -> result."""
+    first = next(iter(results.values()))
+    joints = first.scenario.mechanism.joints
+    fig, axes = plt.subplots(len(joints), 1, sharex=True, figsize=(7, 1.6 * len(joints) + 1))
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        for mode, result in results.items():
+            ax.plot(result.t, result.q[:, i], color=CONTROLLER_COLORS[mode], label=CONTROLLER_LABELS[mode])
+        ax.set_ylabel(f"$q_{i + 1}$ [rad]")
+        ax.grid(True, alpha=0.3)
+    np.atleast_1d(axes)[0].legend(loc="upper right", ncol=2)
+    np.atleast_1d(axes)[0].set_title(title or f"{first.scenario.model}: PFL-S vs PFL-C")
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    save_figure(fig, path)
+    plt.close(fig)
+
+
 def plot_poles(linearizations, path, *, title="Closed-loop poles"):
     """Continuous-time poles of each controller (Fig. 4b): the whole spectrum and a zoom
     on the imaginary axis."""

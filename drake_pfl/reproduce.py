@@ -96,7 +96,7 @@ def run_claims(name, mechanism, results, x_eqs):
 def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
     from drake_pfl.analysis import linearize
     from drake_pfl.cli import write_run
-    from drake_pfl.plotting import plot_poles
+    from drake_pfl.plotting import plot_comparison, plot_poles
     from drake_pfl.simulate import simulate
 
     start = time.perf_counter()
@@ -129,6 +129,7 @@ def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
             summary = write_run(result, out / name / mode)
             kpis.append(dict(scenario=name, controller=mode, **{k: summary[k] for k in ("response_time_s", "peak_q", "max_abs_u", "diverged", "wall_time_s")}))
             progress(f"{name} [{mode}]: {summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s")
+        plot_comparison(results, out / name / "comparison.png", title=f"{name}: PFL-S vs PFL-C")
         claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
         if name == "case_a":
             rt = results["pfl_c"].summary()["response_time_s"][3:5]

@@ -81,3 +81,11 @@ def test_logs_hold_state_wrench_and_reference_at_the_controller_rate(diagrams_di
     assert r.q.shape == (201, 5) and r.u.shape == (201, 3) and r.x_ref.shape == (201, 10)
     np.testing.assert_allclose(np.diff(r.t), 1e-3, rtol=1e-9)
     np.testing.assert_allclose(r.q[0], [0.1, 0.2, 0.4, -0.1, -0.2])
+
+
+def test_a_run_into_the_singular_configuration_is_stopped_with_the_reason(diagrams_dir):
+    s = load_scenario(diagrams_dir / "case_a.yaml")
+    s.initial_state.q = [0.0, np.pi / 2 - 1e-9, 0.0, 0.0, 0.0]
+    r = simulate(scenario=s, t_final=1.0)
+    assert r.diverged
+    assert "ill-conditioned" in r.reason and "q = [0.     1.5708" in r.reason

@@ -67,24 +67,44 @@ _NO_PORTS = dict(
 )
 
 
-def find_equilibrium(scenario: Scenario, *, tol=1e-10, max_iterations=20):
-    """The closed loop's equilibrium (q*, 0) nearest the reference, by Newton's method on
-    qddot(q, 0) = 0 with Jacobians from Drake's `FirstOrderTaylorApproximation`. At the
-    paper's equilibrium q_ref = 0 this returns the reference itself; a non-equilibrium
-    set point that the load cannot hold exactly (it must hang plumb) moves slightly."""
+class AnalysisError(RuntimeError):
+    """The closed loop has no usable equilibrium near the scenario's reference."""
+
+
+def find_equilibrium(scenario: Scenario, *, tol=1e-9, max_iterations=50, max_step=0.1, max_offset=0.1):
+    """The closed loop's equilibrium (q*, 0) nearest the reference, by damped Newton
+    steps (at most `max_step` rad) on qddot(q, 0) = 0, Jacobians from Drake's
+    `FirstOrderTaylorApproximation`. At the paper's equilibrium q_ref = 0 this returns the
+    reference itself; a non-equilibrium set point that the load cannot hold exactly (it
+    must hang plumb) moves slightly. Raises AnalysisError if there is none within
+    `max_offset` rad of the reference."""
     n = scenario.num_joints
-    x = np.concatenate((scenario.x_ref()[:n], np.zeros(n)))
+    q_ref = scenario.x_ref()[:n]
+    x = np.concatenate((q_ref, np.zeros(n)))
     for _ in range(max_iterations):
         diagram, context = _continuous_closed_loop(scenario, x)
-        qdd = diagram.EvalTimeDerivatives(context).get_vector().CopyToVector()[n:]
-        if np.abs(qdd).max() < tol:
-            return x
-        A = FirstOrderTaylorApproximation(diagram, context, **_NO_PORTS).A()
-        x[:n] -= np.linalg.solve(A[n:, :n], qdd)
-    raise RuntimeError(
-        f"no closed-loop equilibrium found near reference.q = {scenario.x_ref()[:n]} "
-        f"(residual joint acceleration {np.abs(qdd).max():.3g} rad/s^2)"
-    )
+        try:
+            qdd = diagram.EvalTimeDerivatives(context).get_vector().CopyToVector()[n:]
+            if np.abs(qdd).max() < tol:
+                break
+            A = FirstOrderTaylorApproximation(diagram, context, **_NO_PORTS).A()
+            step = np.linalg.solve(A[n:, :n], qdd)
+        except (RuntimeError, np.linalg.LinAlgError) as e:
+            raise AnalysisError(f"no closed-loop equilibrium near reference.q = {q_ref}: {e}") from None
+        x[:n] -= step * min(1.0, max_step / np.abs(step).max())
+    else:
+        raise AnalysisError(
+            f"no closed-loop equilibrium found near reference.q = {q_ref} "
+            f"(residual joint acceleration {np.abs(qdd).max():.3g} rad/s^2 after "
+            f"{max_iterations} Newton steps)"
+        )
+    offset = np.abs(x[:n] - q_ref).max()
+    if offset > max_offset:
+        raise AnalysisError(
+            f"the closed-loop equilibrium nearest reference.q = {q_ref} is {offset:.3g} rad "
+            f"away (q* = {np.round(x[:n], 4)}); this reference is not (nearly) holdable"
+        )
+    return x
 
 
 def linearize(scenario: Scenario) -> LinearizationResult:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_pfl.analysis import AnalysisError
 from drake_pfl.io import save_npz, write_json, write_text
 from drake_pfl.pfl_controller import CONTROLLER_MODES, ControllerError
 from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CliError, ScenarioError, ControllerError, FileNotFoundError) as e:
+    except (CliError, ScenarioError, ControllerError, AnalysisError, FileNotFoundError) as e:
         print(f"drake-pfl: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -61,6 +61,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
     period = 1.0 / scenario.controller.rate_hz
     wrench = controller.get_wrench_output_port()
+    # The logged wrench is the controller's output at each sample time t_k: the value the
+    # hold latches at t_k and applies over [t_k, t_k+1) (the hold's own output at t_k is
+    # still the previous sample's).
+    wrench_logged = wrench
     if sampled:
         zoh = builder.AddNamedSystem(
             "wrench_zoh", ZeroOrderHold(period, scenario.mechanism.num_outputs)
@@ -70,7 +74,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
     for name, port in (
         (STATE_LOGGER, plant.get_state_output_port()),
-        (WRENCH_LOGGER, wrench),
+        (WRENCH_LOGGER, wrench_logged),
         (REFERENCE_LOGGER, reference.get_output_port()),
     ):
         LogVectorOutput(port, builder, publish_period=period).set_name(name)

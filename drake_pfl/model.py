@@ -41,6 +41,8 @@ class Mechanism:
     # full model in the paper's gain vectors (K_py, K_dy over y; K_pc, K_dc over q_c).
     gain_index_y: tuple[int, ...]
     gain_index_c: tuple[int, ...]
+    # Output joints whose position error the controller wraps into [-pi, pi] (yaw).
+    wrapped_joints: tuple[str, ...] = ()
 
     @property
     def urdf_path(self) -> Path:
@@ -67,6 +69,7 @@ MECHANISMS = {
         joints=("q1", "q2", "q3", "q4", "q5"),
         gain_index_y=(0, 1, 2),
         gain_index_c=(0, 1),
+        wrapped_joints=("q3",),
     ),
     # Paper section III-C: q1 is the full model's q1, q2 the full model's q4.
     "planar_double_pendulum": Mechanism(

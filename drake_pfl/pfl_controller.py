@@ -16,6 +16,7 @@ M, C qdot, g and J_u come from the controller's own MultibodyPlant of the nomina
 parameters, never from the simulated plant.
 """
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -27,6 +28,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_pfl.model import WrenchJacobian, get_mechanism, make_plant
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
+_TWO_PI = 2 * np.pi
 
 # CONVENTIONS section 3, "simulation" gains of the full model; a mechanism picks the
 # entries of its joints through Mechanism.gain_index_y / gain_index_c.
@@ -56,8 +58,10 @@ class PflControllerParams:
     # Controller update rate [Hz] in simulation (a zero-order hold on the wrench).
     rate_hz: float = 1000.0
     # Largest 1-norm condition number of Lambda_y^-1 and lambda_c G accepted before the
-    # controller refuses to act (the joint chain is singular at q2 = +-pi/2).
-    max_condition_number: float = 1e6
+    # controller refuses to act. Both are about 1e2 over the paper's workspace and grow as
+    # 1/distance to a singular configuration (q2 = +-pi/2, q5 = +-pi/2): 1e4 stops the
+    # controller within about 2e-4 rad of one.
+    max_condition_number: float = 1e4
 
 
 def resolve_gains(params: PflControllerParams, mechanism) -> dict[str, np.ndarray]:
@@ -87,6 +91,9 @@ def PflController_(T):
 
         Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n.
         Output port: `wrench` u (size n_u), in the yaw-free cable frame C.
+
+        The controller evaluates its model in one private plant context, so one instance
+        serves one simulation at a time; parallel runs build their own diagrams.
         """
 
         def _construct(self, mechanism_name: str, params: PflControllerParams, converter=None):
@@ -97,7 +104,9 @@ def PflController_(T):
                     + ", ".join(CONTROLLER_MODES)
                 )
             self._mechanism_name = mechanism_name
-            self._params = params
+            # A private copy: later edits of the caller's params must not reach this
+            # system or its AutoDiffXd copies (which Linearize differentiates).
+            self._params = params = copy.deepcopy(params)
             mechanism = get_mechanism(mechanism_name)
             self._mechanism = mechanism
             plant = make_plant(mechanism)
@@ -123,6 +132,11 @@ def PflController_(T):
             self._K_c = np.zeros((nc, 2 * n))
             self._K_c[:, ny:n] = np.diag(gains["Kpc"])
             self._K_c[:, n + ny :] = np.diag(gains["Kdc"])
+            # Position errors of the yaw joints are wrapped into [-pi, pi]: a yaw of
+            # 2 pi - 0.2 is 0.2 rad from 0, not 6.08.
+            self._wrap = np.array(
+                [mechanism.joints.index(j) for j in mechanism.wrapped_joints], dtype=int
+            )
             self._coupling = params.mode == "pfl_c"
             self._compensation = params.compensation
             self._max_cond = params.max_condition_number
@@ -155,10 +169,20 @@ def PflController_(T):
                 raise ControllerError(
                     f"PflController: non-finite state x = {x} or reference x_ref = {x_ref}"
                 )
+            if self._wrap.size:
+                e = x_err[self._wrap]
+                e_value = e if T == float else ExtractValue(e).ravel()
+                x_err[self._wrap] = e - _TWO_PI * np.round(e_value / _TWO_PI)
             plant.SetPositionsAndVelocities(context, x)
             Minv = drake_inv(plant.CalcMassMatrix(context))
             Minv_JT = Minv @ self._wrench_jacobian(context).T
-            Lambda_y = self._inv_checked(Minv_JT[:ny], "Lambda_y^-1 = B^T M^-1 J_u^T", x)
+            Lambda_y = self._inv_checked(
+                Minv_JT[:ny],
+                "Lambda_y^-1 = B^T M^-1 J_u^T",
+                "the wrench loses authority over the outputs (the joint chain is singular "
+                "at q2 = +-pi/2)",
+                x,
+            )
             lambda_c = Minv_JT[ny:]  # eq:extract
             G = Lambda_y[:, :nc]  # eq:u_2
             pd_y = -(self._K_y @ x_err)  # -K_dy ydot~ - K_py y~
@@ -172,7 +196,12 @@ def PflController_(T):
                 rhs_c = mu_rho_c + pd_c
             else:  # the experiments' law: mu and rho dropped
                 R, rhs_c = pd_y, pd_c
-            lambda_c_G_inv = self._inv_checked(lambda_c @ G, "lambda_c G", x)
+            lambda_c_G_inv = self._inv_checked(
+                lambda_c @ G,
+                "lambda_c G",
+                "q_a loses authority over the load's swing (e.g. at q5 = +-pi/2)",
+                x,
+            )
             v_a = lambda_c_G_inv @ (rhs_c - lambda_c @ R)  # eq:qa_ref
             if self._coupling:
                 v_a = v_a + lambda_c_G_inv @ (lambda_c @ pd_y)  # eq:qa_ref_bar
@@ -183,7 +212,7 @@ def PflController_(T):
                 )
             return u
 
-        def _inv_checked(self, A, name, x):
+        def _inv_checked(self, A, name, hint, x):
             A_inv = drake_inv(A)
             if T == float:
                 values, values_inv = A, A_inv
@@ -195,8 +224,8 @@ def PflController_(T):
                 raise IllConditionedError(
                     f"PflController: {name} is ill-conditioned (1-norm condition number "
                     f"{cond:.3g} > controller.max_condition_number = {self._max_cond:.3g}) "
-                    f"at q = {np.array2string(q.ravel().astype(float), precision=4)} rad; "
-                    "the joint chain is singular at q2 = +-pi/2"
+                    f"at q = {np.array2string(q.ravel().astype(float), precision=4)} rad: "
+                    f"{hint}"
                 )
             return A_inv
 

@@ -37,6 +37,7 @@ def MakePlatformActuation(plant, mechanism):
     C = plant.GetFrameByName(WRENCH_FRAME)
     X_BC = C.GetFixedPoseInBodyFrame()
     platform = plant.GetBodyByName(PLATFORM_BODY)
+    _check_wrench_frame_on_yaw_axis(plant, C, platform)
     infos = []
     for component in mechanism.wrench_components:
         if component == "tz":
@@ -56,3 +57,22 @@ def MakePlatformActuation(plant, mechanism):
     diagram = builder.Build()
     diagram.set_name("platform_actuation")
     return diagram
+
+
+def _check_wrench_frame_on_yaw_axis(plant, C, platform, samples=3):
+    """The forces sit on C's body at C's origin; that is equivalent to the platform only
+    if C's origin is the platform's centre and z_C its z axis at every configuration."""
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    for _ in range(samples):
+        plant.SetPositions(context, rng.uniform(-1.0, 1.0, plant.num_positions()))
+        X_WC = C.CalcPoseInWorld(context)
+        X_WP = platform.EvalPoseInWorld(context)
+        if not (
+            np.allclose(X_WC.translation(), X_WP.translation(), atol=1e-12)
+            and np.allclose(X_WC.rotation().col(2), X_WP.rotation().col(2), atol=1e-12)
+        ):
+            raise ValueError(
+                f"{WRENCH_FRAME} must have its origin at the platform's centre and z along "
+                "the platform's z axis (the yaw axis) at every configuration"
+            )

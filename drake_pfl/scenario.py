@@ -90,7 +90,7 @@ def load_scenario(path, *, controller: str | None = None) -> Scenario:
         raise ScenarioError(f"scenario file {path} not found")
     text = path.read_text()
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_StrictLoader)
     except yaml.YAMLError as e:
         raise ScenarioError(f"{path}: not valid YAML: {e}") from None
     if raw is None:
@@ -106,6 +106,21 @@ def load_scenario(path, *, controller: str | None = None) -> Scenario:
         scenario.controller.mode = controller
     validate_scenario(scenario, source=str(path))
     return scenario
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"field {key!r} is given twice", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 def _fields_of(schema) -> dict[str, typing.Any] | None:
@@ -159,6 +174,12 @@ def _is_kind(value, kind) -> bool:
         (item,) = typing.get_args(kind)
         return isinstance(value, list) and all(_is_kind(v, item) for v in value)
     if kind is float:
+        if isinstance(value, str):  # YAML 1.1 reads 1e-4 (no dot) as a string; Drake parses it
+            try:
+                float(value)
+            except ValueError:
+                return False
+            return True
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if kind is int:
         return isinstance(value, int) and not isinstance(value, bool)
@@ -197,12 +218,18 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
     check_scalar = _scalar_checker(fail)
     check_scalar("controller.rate_hz", c.rate_hz)
     check_scalar("controller.max_condition_number", c.max_condition_number)
+    if c.max_condition_number < 1:
+        fail("controller.max_condition_number", f"must be at least 1 (every matrix has a condition number >= 1), got {c.max_condition_number}")
     check_vector("initial_state.q", scenario.initial_state.q, n)
     check_vector("initial_state.v", scenario.initial_state.v, n)
     check_vector("reference.q", scenario.reference.q, n)
     check_vector("reference.v", scenario.reference.v, n)
+    if scenario.reference.v is not None and any(scenario.reference.v):
+        fail("reference.v", "must be zero: the reference is a constant set point")
     check_scalar("duration", scenario.duration)
     check_scalar("divergence_velocity", scenario.divergence_velocity)
+    if scenario.random_seed < 0:
+        fail("random_seed", f"must be non-negative, got {scenario.random_seed}")
 
     p = scenario.plant
     for name in ("platform_mass", "load_mass", "cable1_mass", "cable2_mass"):
@@ -224,6 +251,10 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
         )
     check_scalar("simulator.max_step_size", s.max_step_size)
     check_scalar("simulator.accuracy", s.accuracy)
+    if not (math.isfinite(s.target_realtime_rate) and s.target_realtime_rate >= 0):
+        fail("simulator.target_realtime_rate", f"must be zero (as fast as possible) or positive, got {s.target_realtime_rate}")
+    if not math.isfinite(s.start_time) or s.start_time != 0:
+        fail("simulator.start_time", f"must be 0, got {s.start_time}")
 
 
 def _scalar_checker(fail):

@@ -36,17 +36,23 @@ class SimulationResult:
     def summary(self) -> dict:
         """The figures of `summary.json` (NaN becomes null: "not settled")."""
         mech = self.scenario.mechanism
-        nan_to_none = lambda a: [None if not np.isfinite(x) else float(x) for x in a]
+        nan_to_none = lambda a: [float(x) if np.isfinite(x) else None for x in a]
+        if len(self.t) == 0:
+            raise RuntimeError("no samples logged")
         return {
             "scenario_model": self.scenario.model,
             "controller": self.scenario.controller.mode,
             "joints": list(mech.joints),
             "wrench_components": list(mech.wrench_components),
-            "final_q": self.q[-1].tolist(),
-            "final_v": self.v[-1].tolist(),
-            "max_abs_u": np.abs(self.u).max(axis=0).tolist(),
-            "peak_q": peak(self.q).tolist(),
-            "response_time_s": nan_to_none(response_time(self.t, self.q)),
+            "final_q": nan_to_none(self.q[-1]),
+            "final_v": nan_to_none(self.v[-1]),
+            "max_abs_u": nan_to_none(np.abs(self.u).max(axis=0)),
+            "peak_q": nan_to_none(peak(self.q)),
+            "response_time_s": (
+                [None] * len(mech.joints)
+                if self.diverged
+                else nan_to_none(response_time(self.t, self.q))
+            ),
             "diverged": self.diverged,
             "reason": self.reason,
             "sim_time_s": self.sim_time_s,
@@ -94,8 +100,8 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     if visualizer is not None:
         visualizer.StartRecording()
     wall_start = time.perf_counter()
-    simulator.Initialize()
     try:
+        simulator.Initialize()
         simulator.AdvanceTo(t_final)
     except RuntimeError as e:
         status["reason"] = f"stopped at t = {context.get_time():.4f} s: {e}"
@@ -109,15 +115,24 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
 
     state, wrench, reference = log(STATE_LOGGER), log(WRENCH_LOGGER), log(REFERENCE_LOGGER)
     n = plant.num_positions()
-    x = state.data().T
+    # A run stopped by a controller error may lack the last wrench sample (or every
+    # sample, if it failed at the start: then the state it stopped in is the one sample,
+    # with no wrench, NaN).
     m = min(len(state.sample_times()), wrench.data().shape[1], reference.data().shape[1])
+    t, x = state.sample_times()[:m], state.data().T[:m]
+    u, x_ref = wrench.data().T[:m], reference.data().T[:m]
+    if m == 0:
+        t = np.array([context.get_time()])
+        x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(context))[None, :]
+        u = np.full((1, scenario.mechanism.num_outputs), np.nan)
+        x_ref = scenario.x_ref()[None, :]
     return SimulationResult(
         scenario=scenario,
-        t=state.sample_times()[:m],
-        q=x[:m, :n],
-        v=x[:m, n:],
-        u=wrench.data().T[:m],
-        x_ref=reference.data().T[:m],
+        t=t,
+        q=x[:, :n],
+        v=x[:, n:],
+        u=u,
+        x_ref=x_ref,
         diverged=bool(status["reason"]),
         reason=status["reason"],
         sim_time_s=float(context.get_time()),

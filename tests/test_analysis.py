@@ -7,7 +7,10 @@ import pytest
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
 
-from drake_pfl.analysis import find_equilibrium, linearize
+from pydrake.systems.analysis import SimulatorConfig
+
+from drake_pfl.analysis import AnalysisError, find_equilibrium, linearize
+from drake_pfl.simulate import simulate
 from drake_pfl.diagram import PLANT, build_diagram, create_scenario_context
 from drake_pfl.scenario import Scenario, load_scenario
 from test_model import G, L1, L2, M_C2, M_L
@@ -82,12 +85,46 @@ def test_pfl_with_coupling_moves_every_pole_into_the_left_half_plane(model):
     assert real[0] < -100.0 and -25.0 < real[-1] < 0.0
 
 
-def test_discrete_eigenvalues_agree_with_continuous_poles_at_1khz():
-    lin = linearize(scenario())
-    slow = lin.poles[np.abs(lin.poles) < 50]
-    z = np.exp(slow * lin.period)
-    for zi in z:
-        assert np.abs(lin.eigenvalues - zi).min() < 1e-4
+@pytest.mark.parametrize("model, mode", [("suspended_platform", "pfl_c"), ("suspended_platform", "pfl_s"), ("planar_double_pendulum", "pfl_c")])
+def test_discrete_model_predicts_the_sampled_nonlinear_loop(model, mode):
+    """(Phi + Gamma K)^k x0 against the 1 kHz diagram itself from a tiny perturbation:
+    exact to the linearization error; a one-sample delay or an Euler discretization would
+    be off by more than 1e-4 relative."""
+    s = scenario(model, mode)
+    lin = linearize(s)
+    n = s.num_joints
+    dx = 1e-6 * np.random.default_rng(0).normal(size=2 * n)
+    x0 = lin.x_eq + dx
+    s.initial_state.q, s.initial_state.v = list(x0[:n]), list(x0[n:])
+    s.simulator = SimulatorConfig(
+        integration_scheme="runge_kutta5", max_step_size=1e-4, accuracy=1e-12, use_error_control=True
+    )
+    simulated = simulate(scenario=s, t_final=0.05).q  # 51 samples
+    predicted = [dx]
+    for _ in range(len(simulated) - 1):
+        predicted.append(lin.A_d @ predicted[-1])
+    predicted = np.array(predicted)[:, :n] + lin.x_eq[:n]
+    scale = np.abs(simulated - lin.x_eq[:n]).max()
+    assert np.abs(simulated - predicted).max() < 1e-5 * scale
+    # whereas the continuous-time loop's prediction is visibly off at 1 kHz
+    Phi_c = _expm(lin.A * lin.period)
+    cont = [dx]
+    for _ in range(len(simulated) - 1):
+        cont.append(Phi_c @ cont[-1])
+    assert np.abs(simulated - (np.array(cont)[:, :n] + lin.x_eq[:n])).max() > 1e-3 * scale
+
+
+def _expm(A, terms=30):
+    """exp(A) by scaling and squaring of a Taylor series (A small after scaling)."""
+    k = max(0, int(np.ceil(np.log2(max(np.abs(A).sum(axis=1).max(), 1e-16)))) + 1)
+    B = A / 2**k
+    E, term = np.eye(len(A)), np.eye(len(A))
+    for i in range(1, terms):
+        term = term @ B / i
+        E = E + term
+    for _ in range(k):
+        E = E @ E
+    return E
 
 
 def test_continuous_poles_equal_open_loop_plant_closed_with_controller_gain():
@@ -121,3 +158,22 @@ def test_non_equilibrium_set_point_equilibrium_has_the_load_plumb(diagrams_dir):
     assert np.abs(closed_loop_derivative(s, x_eq)).max() < 1e-9
     lin = linearize(s)
     assert lin.poles.real.max() < -0.3
+
+
+@pytest.mark.parametrize("q_ref", [[0, 1.5, 0, 0, 0], [0, 0, 0, 2.09, 0]])
+def test_unholdable_reference_is_refused(q_ref):
+    s = scenario()
+    s.reference.q = q_ref
+    with pytest.raises(AnalysisError, match=r"reference.q = \["):
+        find_equilibrium(s)
+
+
+def test_linearize_uses_the_controller_as_built_not_later_edits():
+    s = scenario("planar_double_pendulum", "pfl_c")
+    diagram = build_diagram(s, sampled=False)
+    s.controller.mode = "pfl_s"  # edit after building
+    from pydrake.systems.primitives import Linearize
+
+    context = create_scenario_context(diagram, s, np.zeros(4))
+    A = Linearize(diagram, context, **NO_PORTS).A()
+    assert np.linalg.eigvals(A).real.max() < -0.5  # still PFL-C

@@ -77,3 +77,14 @@ def test_reproduce_reports_every_claim_with_a_verdict(diagrams_dir, tmp_path, ca
     assert report.count("| planar_2dof |") >= 4 and "matches" in report
     assert (tmp_path / "planar_2dof" / "poles.png").exists()
     assert (tmp_path / "planar_2dof" / "pfl_s" / "summary.json").exists()
+
+
+def test_linearize_unholdable_reference_exits_with_one_line(tmp_path):
+    bad = tmp_path / "far.yaml"
+    bad.write_text("reference:\n  q: [0, 1.5, 0, 0, 0]\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "drake_pfl.cli", "linearize", str(bad)], capture_output=True, text=True
+    )
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "not (nearly) holdable" in lines[0]

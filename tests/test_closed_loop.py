@@ -7,7 +7,7 @@ import pytest
 
 from drake_pfl.analysis import find_equilibrium
 from drake_pfl.diagram import CONTROLLER, PLANT, build_diagram, create_scenario_context
-from drake_pfl.scenario import load_scenario
+from drake_pfl.scenario import JointState, load_scenario
 from drake_pfl.simulate import simulate
 
 
@@ -27,7 +27,7 @@ def test_pfl_with_coupling_converges(diagrams_dir, name):
     assert np.abs(r.q[0]).max() >= 0.2
 
 
-@pytest.mark.parametrize("name", ["case_a", "planar_2dof"])
+@pytest.mark.parametrize("name", ["case_a", "case_b", "planar_2dof"])
 def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name):
     r = run(diagrams_dir, name, "pfl_s")
     assert not r.diverged, r.reason
@@ -81,6 +81,21 @@ def test_logs_hold_state_wrench_and_reference_at_the_controller_rate(diagrams_di
     assert r.q.shape == (201, 5) and r.u.shape == (201, 3) and r.x_ref.shape == (201, 10)
     np.testing.assert_allclose(np.diff(r.t), 1e-3, rtol=1e-9)
     np.testing.assert_allclose(r.q[0], [0.1, 0.2, 0.4, -0.1, -0.2])
+    # u[k] is the wrench computed from x[k] and held over [t_k, t_k+1): no sample lag
+    from drake_pfl.pfl_controller import PflController
+
+    controller = PflController(r.scenario.model, r.scenario.controller)
+    for k in (0, 1, 57, 200):
+        x = np.concatenate((r.q[k], r.v[k]))
+        np.testing.assert_allclose(r.u[k], controller.CalcWrench(x, r.x_ref[k]), rtol=1e-12)
+
+
+def test_large_initial_yaw_turns_the_short_way(diagrams_dir):
+    """q3 = 2 pi - 0.2 is 0.2 rad from the set point: the platform must not unwind 6 rad."""
+    near = run(diagrams_dir, "case_a", "pfl_c", duration=5.0, initial_state=JointState(q=[0.1, 0.2, -0.2, -0.1, -0.2]))
+    far = run(diagrams_dir, "case_a", "pfl_c", duration=5.0, initial_state=JointState(q=[0.1, 0.2, 2 * np.pi - 0.2, -0.1, -0.2]))
+    np.testing.assert_allclose(far.u, near.u, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(far.q[-1, 2] - 2 * np.pi, near.q[-1, 2], atol=1e-6)
 
 
 def test_a_run_into_the_singular_configuration_is_stopped_with_the_reason(diagrams_dir):

@@ -142,3 +142,53 @@ def test_non_finite_state_raises_instead_of_passing_nan_on():
 def test_bad_mode_is_rejected():
     with pytest.raises(ValueError, match="controller.mode is 'pfl'; allowed values: pfl_s, pfl_c"):
         PflController("suspended_platform", PflControllerParams(mode="pfl"))
+
+
+def test_singular_lambda_c_G_names_the_load_swing():
+    controller = PflController("suspended_platform", PflControllerParams())
+    x = np.zeros(10)
+    x[4] = np.pi / 2  # q5 = pi/2: the load cable horizontal
+    with pytest.raises(IllConditionedError, match=r"lambda_c G is ill-conditioned .* load's swing"):
+        controller.CalcWrench(x, np.zeros(10))
+
+
+def test_gravity_compensation_holds_a_plumb_load_at_rest():
+    """At rest with zero error, the wrench must cancel gravity on the outputs exactly:
+    with a wrong sign of g the true plant would accelerate."""
+    from drake_pfl.analysis import find_equilibrium
+    from drake_pfl.scenario import Scenario
+
+    s = Scenario()
+    s.reference.q = [-0.1, -0.5, 0.0, 0.1, 0.5]
+    x_eq = find_equilibrium(s)  # the load plumb beneath the swung-out platform
+    mech = get_mechanism("suspended_platform")
+    controller = PflController(mech.name, PflControllerParams())
+    u = controller.CalcWrench(x_eq, x_eq)  # zero error: u = rho_y (+ coupling terms = 0)
+    plant = make_plant(mech)
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, x_eq)
+    tau = calc_wrench_jacobian(plant, context, mech).T @ u + plant.CalcGravityGeneralizedForces(context)
+    qdd = np.linalg.solve(plant.CalcMassMatrix(context), tau)
+    assert np.abs(u).max() > 5.0  # a real load to carry
+    assert np.abs(qdd).max() < 1e-8
+
+
+def test_yaw_error_is_wrapped():
+    controller = PflController("suspended_platform", PflControllerParams())
+    x = np.array([0.1, 0.2, -0.2, -0.1, -0.2, 0, 0, 0, 0, 0])
+    x_turned = x.copy()
+    x_turned[2] += 2 * np.pi
+    np.testing.assert_allclose(controller.CalcWrench(x_turned, np.zeros(10)), controller.CalcWrench(x, np.zeros(10)), rtol=1e-9)
+
+
+def test_later_edits_of_params_do_not_reach_the_controller():
+    params = PflControllerParams(mode="pfl_c")
+    controller = PflController("planar_double_pendulum", params)
+    x = np.array([0.2, -0.1, 0.3, 0.1])
+    u = controller.CalcWrench(x, np.zeros(4))
+    params.mode, params.Kpy = "pfl_s", [1.0]
+    np.testing.assert_allclose(controller.CalcWrench(x, np.zeros(4)), u)
+    from pydrake.autodiffutils import ExtractValue
+
+    ad = controller.ToAutoDiffXd()  # what Linearize differentiates
+    np.testing.assert_allclose(ExtractValue(ad.CalcWrench(x.astype(object), np.zeros(4))).ravel(), u, rtol=1e-12)

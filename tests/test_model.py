@@ -193,8 +193,88 @@ def test_actuation_applies_the_wrench_on_the_platform(model):
         np.testing.assert_allclose(tau[mech.num_outputs:], 0.0, atol=1e-12)
 
 
-def test_actuation_converts_to_autodiff():
+def test_actuation_autodiff_copy_gives_the_same_forces():
+    from pydrake.autodiffutils import ExtractValue
+
     mech = get_mechanism("suspended_platform")
-    plant = make_plant(mech)
-    actuation = MakePlatformActuation(plant, mech)
-    assert actuation.ToAutoDiffXd().num_input_ports() == 2
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    add_mechanism(plant, mech)
+    plant.Finalize()
+    actuation = builder.AddSystem(MakePlatformActuation(plant, mech))
+    builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
+    builder.ExportInput(actuation.GetInputPort("wrench"), "wrench")
+    builder.Connect(actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    diagram = builder.Build()
+    x = np.array([0.3, -0.5, 1.1, 0.2, -0.4, 0.1, 0.2, -0.3, 0.4, 0.5])
+    u = np.array([12.0, -7.0, 0.8])
+    derivatives = []
+    for system in (diagram, diagram.ToAutoDiffXd()):
+        context = system.CreateDefaultContext()
+        context.SetContinuousState(x)
+        system.GetInputPort("wrench").FixValue(context, u)
+        derivatives.append(ExtractValue(system.EvalTimeDerivatives(context).CopyToVector()).ravel())
+    np.testing.assert_allclose(derivatives[1], derivatives[0], rtol=1e-12)
+    assert np.abs(derivatives[0][5:]).max() > 1.0
+
+
+def _Rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _Ry(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _Rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _bodies(q):
+    """Independent forward kinematics of CONVENTIONS section 1: (mass, I about the body's
+    centre of mass in body axes, position of that centre, rotation) per body."""
+    z = np.array([0.0, 0.0, 1.0])
+    R1 = _Rx(q[0]) @ _Ry(q[1])  # cable 1 (frame after q2)
+    Rp = R1 @ _Rz(q[2])  # platform
+    R2 = Rp @ _Rx(q[3]) @ _Ry(q[4])  # cable 2 and load
+    p_P = R1 @ (-L1 * z)
+    rod = lambda m, L: np.diag([m * L**2 / 12, m * L**2 / 12, 0.0])
+    return [
+        (M_C1, rod(M_C1, L1), R1 @ (-L1 / 2 * z), R1),
+        (M_P, np.diag([I_XX, I_YY, I_ZZ]), p_P, Rp),
+        (M_C2, rod(M_C2, L2), p_P + R2 @ (-L2 / 2 * z), R2),
+        (M_L, np.zeros((3, 3)), p_P + R2 @ (-L2 * z), R2),
+    ]
+
+
+def _independent_M_and_g(q, h=1e-6):
+    """M = sum m Jv^T Jv + Jw^T R I R^T Jw and g = dV/dq, Jacobians by central differences."""
+    M = np.zeros((5, 5))
+    g = np.zeros(5)
+    nominal = _bodies(q)
+    for i, e in enumerate(np.eye(5)):
+        plus, minus = _bodies(q + h * e), _bodies(q - h * e)
+        g[i] = sum(m * G * (bp[2][2] - bm[2][2]) for (m, *_), bp, bm in zip(nominal, plus, minus)) / (2 * h)
+    for k, (m, I, _, R) in enumerate(nominal):
+        Jv, Jw = np.zeros((3, 5)), np.zeros((3, 5))
+        for i, e in enumerate(np.eye(5)):
+            bp, bm = _bodies(q + h * e)[k], _bodies(q - h * e)[k]
+            Jv[:, i] = (bp[2] - bm[2]) / (2 * h)
+            W = (bp[3] - bm[3]) / (2 * h) @ R.T  # skew(omega)
+            Jw[:, i] = [W[2, 1], W[0, 2], W[1, 0]]
+        M += m * Jv.T @ Jv + Jw.T @ R @ I @ R.T @ Jw
+    return M, g
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_full_mass_matrix_and_gravity_match_independent_kinematics(seed):
+    plant = make_plant(get_mechanism("suspended_platform"))
+    context = plant.CreateDefaultContext()
+    q = np.random.default_rng(seed).uniform(-1.5, 1.5, 5)
+    plant.SetPositions(context, q)
+    M, g = _independent_M_and_g(q)
+    np.testing.assert_allclose(plant.CalcMassMatrix(context), M, atol=1e-7)
+    np.testing.assert_allclose(-plant.CalcGravityGeneralizedForces(context), g, atol=1e-6)

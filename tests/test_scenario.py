@@ -59,6 +59,12 @@ def write(tmp_path, text):
         ("initial_state: [1, 2]\n", r"field 'initial_state' must be a mapping"),
         ("- 1\n- 2\n", r"expected a mapping of scenario fields"),
         ("controller: {mode: pfl_c\n", r"not valid YAML"),
+        ("duration: 5\nduration: 7\n", r"field 'duration' is given twice"),
+        ("controller:\n  max_condition_number: 0.5\n", r"'controller.max_condition_number' must be at least 1"),
+        ("reference:\n  v: [0, 0.1, 0, 0, 0]\n", r"'reference.v' must be zero"),
+        ("random_seed: -2\n", r"'random_seed' must be non-negative"),
+        ("simulator:\n  target_realtime_rate: -1\n", r"'simulator.target_realtime_rate' must be zero"),
+        ("simulator:\n  max_step_size: 1e-x\n", r"'simulator.max_step_size' must be a number, got '1e-x'"),
     ],
 )
 def test_bad_scenario_files_name_the_field(tmp_path, text, match):
@@ -79,3 +85,9 @@ def test_planar_model_needs_planar_lengths(tmp_path):
 def test_empty_file_is_the_default_scenario(tmp_path):
     s = load_scenario(write(tmp_path, ""))
     assert s.model == Scenario().model and math.isclose(s.duration, 30.0)
+
+
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    """YAML 1.1 reads 1e-4 as a string; Drake's loader (and ours) take it as a number."""
+    s = load_scenario(write(tmp_path, "simulator:\n  max_step_size: 1e-4\ncontroller:\n  Kpy: [4.23e3, 4230, 30]\n"))
+    assert s.simulator.max_step_size == 1e-4 and s.controller.Kpy[0] == 4230.0

@@ -3,20 +3,19 @@
 import numpy as np
 import pytest
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from drake_pfl.model import (
     PlantParameters,
-    add_mechanism,
     apply_plant_parameters,
     calc_wrench_jacobian,
     get_mechanism,
     make_plant,
 )
-from drake_pfl.platform_actuation import MakePlatformActuation
+from drake_pfl.diagram import ACTUATION, PLANT, build_open_loop
+from drake_pfl.scenario import Scenario
 
 # CONVENTIONS section 3, nominal set (typed here on purpose: the test checks the URDF).
 G = 9.81
@@ -109,16 +108,23 @@ def test_wrench_jacobian_at_rest_is_diag_L1_L1_1():
     np.testing.assert_allclose(J_u[:, 3:], 0.0, atol=1e-14)
 
 
+def _Rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _Ry(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _Rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
 def _rotations(q):
-    def Rx(a):
-        c, s = np.cos(a), np.sin(a)
-        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-    def Ry(a):
-        c, s = np.cos(a), np.sin(a)
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-    R_W2 = Rx(q[0]) @ Ry(q[1])  # frame after q2
+    R_W2 = _Rx(q[0]) @ _Ry(q[1])  # frame after q2
     R_WC = R_W2 @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])  # x_C = +y, y_C = -x
     return R_W2, R_WC
 
@@ -151,13 +157,9 @@ def test_actuation_applies_the_wrench_on_the_platform(model):
     platform body at its centre (force R_WC [Fx, Fy, 0], torque R_WC [0, 0, tau_z]),
     and J_u^T u."""
     mech = get_mechanism(model)
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(MultibodyPlant(0.0))
-    add_mechanism(plant, mech)
-    plant.Finalize()
-    actuation = builder.AddSystem(MakePlatformActuation(plant, mech))
-    builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
-    diagram = builder.Build()
+    diagram = build_open_loop(Scenario(model=model))
+    plant = diagram.GetSubsystemByName(PLANT)
+    actuation = diagram.GetSubsystemByName(ACTUATION)
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyContextFromRoot(context)
     actuation_context = actuation.GetMyContextFromRoot(context)
@@ -196,16 +198,7 @@ def test_actuation_applies_the_wrench_on_the_platform(model):
 def test_actuation_autodiff_copy_gives_the_same_forces():
     from pydrake.autodiffutils import ExtractValue
 
-    mech = get_mechanism("suspended_platform")
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(MultibodyPlant(0.0))
-    add_mechanism(plant, mech)
-    plant.Finalize()
-    actuation = builder.AddSystem(MakePlatformActuation(plant, mech))
-    builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
-    builder.ExportInput(actuation.GetInputPort("wrench"), "wrench")
-    builder.Connect(actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
-    diagram = builder.Build()
+    diagram = build_open_loop(Scenario())  # plant + actuation, input port `wrench`
     x = np.array([0.3, -0.5, 1.1, 0.2, -0.4, 0.1, 0.2, -0.3, 0.4, 0.5])
     u = np.array([12.0, -7.0, 0.8])
     derivatives = []
@@ -216,21 +209,6 @@ def test_actuation_autodiff_copy_gives_the_same_forces():
         derivatives.append(ExtractValue(system.EvalTimeDerivatives(context).CopyToVector()).ravel())
     np.testing.assert_allclose(derivatives[1], derivatives[0], rtol=1e-12)
     assert np.abs(derivatives[0][5:]).max() > 1.0
-
-
-def _Rx(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _Ry(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def _Rz(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 def _bodies(q):

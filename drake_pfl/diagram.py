@@ -10,6 +10,7 @@ differentiates). Every system is named; state, wrench and reference are logged.
 """
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
@@ -19,6 +20,8 @@ from drake_pfl.model import add_mechanism, apply_plant_parameters
 from drake_pfl.pfl_controller import PflController
 from drake_pfl.platform_actuation import MakePlatformActuation
 from drake_pfl.scenario import Scenario
+from drake_pfl.sensors import add_imus
+from drake_pfl.state_estimator import StateEstimator, build_model
 
 PLANT = "plant"
 CONTROLLER = "pfl_controller"
@@ -26,6 +29,10 @@ ACTUATION = "platform_actuation"
 STATE_LOGGER = "state_logger"
 WRENCH_LOGGER = "wrench_logger"
 REFERENCE_LOGGER = "reference_logger"
+ESTIMATOR = "state_estimator"
+ESTIMATE_LOGGER = "estimate_logger"
+COVARIANCE_LOGGER = "covariance_logger"
+COVARIANCE_LOG_PERIOD = 0.01  # [s]
 VISUALIZER = "meshcat_visualizer"
 
 
@@ -57,14 +64,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
         CONTROLLER, PflController(scenario.model, scenario.controller)
     )
     reference = builder.AddNamedSystem("reference", ConstantVectorSource(scenario.x_ref()))
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
     period = 1.0 / scenario.controller.rate_hz
     wrench = controller.get_wrench_output_port()
-    # The logged wrench is the controller's output at each sample time t_k: the value the
-    # hold latches at t_k and applies over [t_k, t_k+1) (the hold's own output at t_k is
-    # still the previous sample's).
-    wrench_logged = wrench
+    if scenario.feedback == "estimated" and not sampled:
+        raise ValueError("feedback: estimated needs the sampled loop (the estimator is discrete)")
     if sampled:
         zoh = builder.AddNamedSystem(
             "wrench_zoh", ZeroOrderHold(period, scenario.mechanism.num_outputs)
@@ -72,15 +76,43 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
         builder.Connect(wrench, zoh.get_input_port())
         wrench = zoh.get_output_port()
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
+    if scenario.feedback == "estimated":
+        estimator = _add_estimator(builder, scenario, plant, wrench, period)
+        builder.Connect(estimator.get_state_output_port(), controller.get_state_input_port())
+    else:
+        builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     for name, port in (
         (STATE_LOGGER, plant.get_state_output_port()),
-        (WRENCH_LOGGER, wrench_logged),
+        # In the sampled loop this logs the hold: at t_k it still holds sample k-1's
+        # wrench (simulate() realigns the log so that u[k] is the wrench of x[k]).
+        (WRENCH_LOGGER, wrench),
         (REFERENCE_LOGGER, reference.get_output_port()),
     ):
         LogVectorOutput(port, builder, publish_period=period).set_name(name)
     diagram = builder.Build()
     diagram.set_name(f"{scenario.model}_closed_loop")
     return diagram
+
+
+def _add_estimator(builder, scenario: Scenario, plant, wrench_held, period):
+    """The simulated IMUs on the true plant and the EKF on the nominal model."""
+    measurement, _ = add_imus(builder, plant, scenario.sensors)
+    model = build_model(lambda b: _add_plant_and_actuation(b, scenario, None), scenario.sensors)
+    est = scenario.estimator
+    n = scenario.num_joints
+    x0 = np.concatenate((
+        scenario.q0() if est.initial_q is None else np.asarray(est.initial_q, float),
+        scenario.v0() if est.initial_v is None else np.asarray(est.initial_v, float),
+    ))
+    estimator = builder.AddNamedSystem(
+        ESTIMATOR, StateEstimator(model, scenario.sensors, est, period=period, x0=x0)
+    )
+    builder.Connect(measurement, estimator.get_measurement_input_port())
+    builder.Connect(wrench_held, estimator.get_wrench_input_port())
+    LogVectorOutput(estimator.get_estimate_output_port(), builder, publish_period=period).set_name(ESTIMATE_LOGGER)
+    LogVectorOutput(estimator.get_covariance_output_port(), builder, publish_period=COVARIANCE_LOG_PERIOD).set_name(COVARIANCE_LOGGER)
+    assert 2 * n == estimator.get_state_output_port().size()
+    return estimator
 
 
 def build_open_loop(scenario: Scenario):
@@ -99,6 +131,8 @@ def create_scenario_context(diagram, scenario: Scenario, x=None):
     """A context of `diagram` with the scenario's plant parameters and initial state (or
     the state `x`)."""
     context = diagram.CreateDefaultContext()
+    # Seeds every RandomSource (sensor noise) from the scenario's one random_seed.
+    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
     plant = diagram.GetSubsystemByName(PLANT)
     plant_context = plant.GetMyMutableContextFromRoot(context)
     apply_plant_parameters(plant, plant_context, scenario.plant)

@@ -142,8 +142,11 @@ def PflController_(T):
             self._max_cond = params.max_condition_number
             self._state_port = self.DeclareVectorInputPort("state", 2 * n)
             self._reference_port = self.DeclareVectorInputPort("reference", 2 * n)
+            # u depends on the two inputs only (not on time): the cached value is reused
+            # between the publish and the discrete update of one sample time.
             self._wrench_port = self.DeclareVectorOutputPort(
-                "wrench", self._ny, self._CalcWrench
+                "wrench", self._ny, self._CalcWrench,
+                prerequisites_of_calc={self.all_input_ports_ticket()},
             )
 
         def _construct_copy(self, other, converter=None):

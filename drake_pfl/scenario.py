@@ -17,6 +17,10 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_pfl.model import MECHANISMS, PlantParameters, get_mechanism
 from drake_pfl.pfl_controller import CONTROLLER_MODES, PflControllerParams
+from drake_pfl.sensors import NOISE_PRESETS, SensorsConfig, measurement_channels
+from drake_pfl.state_estimator import EstimatorConfig, check_covariance
+
+FEEDBACK_MODES = ("true_state", "estimated")
 
 
 class ScenarioError(ValueError):
@@ -48,6 +52,11 @@ class Scenario:
     # model of the URDF.
     plant: PlantParameters = dataclasses.field(default_factory=PlantParameters)
     controller: PflControllerParams = dataclasses.field(default_factory=PflControllerParams)
+    # What the controller acts on: the true plant state, or the StateEstimator's
+    # estimate from the simulated IMUs.
+    feedback: str = "true_state"
+    sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
+    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
     initial_state: JointState = dataclasses.field(default_factory=JointState)
     # The set point (q_ref, v_ref) fed to the controller's reference input.
     reference: JointState = dataclasses.field(default_factory=JointState)
@@ -242,6 +251,10 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
         if Ixx + Iyy < Izz or Iyy + Izz < Ixx or Izz + Ixx < Iyy:
             fail("plant.platform_inertia", "violates the triangle inequality of principal moments")
 
+    if scenario.feedback not in FEEDBACK_MODES:
+        fail("feedback", f"is {scenario.feedback!r}; allowed values: {', '.join(FEEDBACK_MODES)}")
+    _validate_sensing(scenario, fail, check_vector, check_scalar)
+
     s = scenario.simulator
     schemes = GetIntegrationSchemes()
     if s.integration_scheme not in schemes:
@@ -255,6 +268,43 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
         fail("simulator.target_realtime_rate", f"must be zero (as fast as possible) or positive, got {s.target_realtime_rate}")
     if not math.isfinite(s.start_time) or s.start_time != 0:
         fail("simulator.start_time", f"must be 0, got {s.start_time}")
+
+
+def _validate_sensing(scenario, fail, check_vector, check_scalar):
+    n = scenario.num_joints
+    sensors, est = scenario.sensors, scenario.estimator
+    if sensors.noise not in NOISE_PRESETS:
+        fail("sensors.noise", f"is {sensors.noise!r}; allowed values: {', '.join(NOISE_PRESETS)}")
+    check_vector("sensors.magnetic_field_W", sensors.magnetic_field_W, 3)
+    for imu_name in ("platform_imu", "load_imu"):
+        imu = getattr(sensors, imu_name)
+        prefix = f"sensors.{imu_name}"
+        check_vector(f"{prefix}.xyz", imu.xyz, 3)
+        check_vector(f"{prefix}.rpy", imu.rpy, 3)
+        check_scalar(f"{prefix}.rate_hz", imu.rate_hz)
+        ratio = scenario.controller.rate_hz / imu.rate_hz
+        if scenario.feedback == "estimated" and (abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1):
+            fail(f"{prefix}.rate_hz", f"must divide controller.rate_hz = {scenario.controller.rate_hz:g} (the estimator's rate), got {imu.rate_hz:g}")
+        for kind in ("accelerometer", "gyroscope", "magnetometer"):
+            noise = getattr(imu, kind)
+            if noise is None:
+                continue
+            field = f"{prefix}.{kind}"
+            check_vector(f"{field}.bias", noise.bias, 3)
+            for name in ("white_std", "bias_random_walk"):
+                value = getattr(noise, name)
+                if not (math.isfinite(value) and value >= 0):
+                    fail(f"{field}.{name}", f"must be zero or positive, got {value!r}")
+    check_vector("estimator.initial_q", est.initial_q, n)
+    check_vector("estimator.initial_v", est.initial_v, n)
+    for name in ("initial_std_q", "initial_std_v", "process_std_q", "process_std_v"):
+        check_scalar(f"estimator.{name}", getattr(est, name))
+    if est.jacobian_period < 1:
+        fail("estimator.jacobian_period", f"must be at least 1, got {est.jacobian_period}")
+    ny = 3 * len(measurement_channels(sensors))
+    check_covariance(est.initial_covariance, 2 * n, "estimator.initial_covariance", fail)
+    check_covariance(est.process_covariance, 2 * n, "estimator.process_covariance", fail)
+    check_covariance(est.measurement_covariance, ny, "estimator.measurement_covariance", fail)
 
 
 def _scalar_checker(fail):

@@ -8,6 +8,9 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_pfl.diagram import (
+    COVARIANCE_LOGGER,
+    ESTIMATE_LOGGER,
+    ESTIMATOR,
     PLANT,
     REFERENCE_LOGGER,
     STATE_LOGGER,
@@ -21,6 +24,16 @@ from drake_pfl.scenario import Scenario
 
 
 @dataclasses.dataclass
+class Estimation:
+    """The StateEstimator's record of a run with feedback: estimated."""
+
+    x_hat: np.ndarray  # (N, 2n) estimate x̂_{k|k} at the samples t
+    P_t: np.ndarray  # (K,) times of the covariance samples (every 10 ms)
+    P: np.ndarray  # (K, 2n, 2n) covariance P_{k|k} at P_t
+    skipped_samples: int  # sensor samples left out (missing or not finite)
+
+
+@dataclasses.dataclass
 class SimulationResult:
     scenario: Scenario
     t: np.ndarray  # (N,) [s]
@@ -28,6 +41,7 @@ class SimulationResult:
     v: np.ndarray  # (N, n) [rad/s]
     u: np.ndarray  # (N, n_u) commanded wrench [N, N, N m]
     x_ref: np.ndarray  # (N, 2n)
+    estimation: Estimation | None  # with feedback: estimated
     diverged: bool
     reason: str  # why the run stopped early, or ""
     sim_time_s: float
@@ -57,6 +71,19 @@ class SimulationResult:
             "reason": self.reason,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
+            **(self._estimation_summary() if self.estimation is not None else {}),
+        }
+
+    def estimation_error(self) -> np.ndarray:
+        """x̂ - x at the samples, (N, 2n)."""
+        return self.estimation.x_hat - np.hstack((self.q, self.v))
+
+    def _estimation_summary(self) -> dict:
+        n = len(self.scenario.mechanism.joints)
+        rms = np.sqrt(np.mean(self.estimation_error() ** 2, axis=0))
+        return {
+            "estimation_rms": {"q_rad": rms[:n].tolist(), "v_rad_per_s": rms[n:].tolist()},
+            "skipped_samples": self.estimation.skipped_samples,
         }
 
 
@@ -113,19 +140,45 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     def log(name):
         return diagram.GetSubsystemByName(name).FindLog(context)
 
-    state, wrench, reference = log(STATE_LOGGER), log(WRENCH_LOGGER), log(REFERENCE_LOGGER)
+    completed = not status["reason"]
+    if completed:
+        simulator.AdvancePendingEvents()  # the updates of the last sample time
+
+    def held(name, port):
+        """A log of a held value (sample k is logged at t_k+1), realigned to samples."""
+        data = log(name).data().T[1:]
+        if completed:
+            system = port.get_system()
+            data = np.vstack((data, port.Eval(system.GetMyContextFromRoot(context))))
+        return data
+
+    state, reference = log(STATE_LOGGER), log(REFERENCE_LOGGER)
     n = plant.num_positions()
-    # A run stopped by a controller error may lack the last wrench sample (or every
-    # sample, if it failed at the start: then the state it stopped in is the one sample,
-    # with no wrench, NaN).
-    m = min(len(state.sample_times()), wrench.data().shape[1], reference.data().shape[1])
+    u = held(WRENCH_LOGGER, diagram.GetSubsystemByName("wrench_zoh").get_output_port())
+    estimated = scenario.feedback == "estimated"
+    if estimated:
+        estimator = diagram.GetSubsystemByName(ESTIMATOR)
+        x_hat = held(ESTIMATE_LOGGER, estimator.get_estimate_output_port())
+        covariance_log = log(COVARIANCE_LOGGER)
+        P_t = covariance_log.sample_times()[1:] - 1.0 / scenario.controller.rate_hz
+        P = covariance_log.data().T[1:].reshape(-1, 2 * n, 2 * n)
+        skipped = int(estimator.get_skipped_samples_output_port().Eval(estimator.GetMyContextFromRoot(context))[0])
+    # A run stopped early may lack the last samples of some logs (or every sample, if it
+    # failed at the start: then the state it stopped in is the one sample, with no
+    # wrench, NaN).
+    m = min(len(state.sample_times()), len(u), reference.data().shape[1], len(x_hat) if estimated else len(u))
     t, x = state.sample_times()[:m], state.data().T[:m]
-    u, x_ref = wrench.data().T[:m], reference.data().T[:m]
+    u, x_ref = u[:m], reference.data().T[:m]
     if m == 0:
         t = np.array([context.get_time()])
         x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(context))[None, :]
         u = np.full((1, scenario.mechanism.num_outputs), np.nan)
         x_ref = scenario.x_ref()[None, :]
+        if estimated:
+            x_hat = np.full((1, 2 * n), np.nan)
+    estimation = (
+        Estimation(x_hat=x_hat[: len(t)], P_t=P_t, P=P, skipped_samples=skipped) if estimated else None
+    )
     return SimulationResult(
         scenario=scenario,
         t=t,
@@ -133,6 +186,7 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
         v=x[:, n:],
         u=u,
         x_ref=x_ref,
+        estimation=estimation,
         diverged=bool(status["reason"]),
         reason=status["reason"],
         sim_time_s=float(context.get_time()),

@@ -34,13 +34,16 @@ def start_meshcat():
 
 def write_run(result, out: Path, *, meshcat=None) -> dict:
     """summary.json, trajectory.npz and the two figures of one run into `out`."""
-    from drake_pfl.plotting import plot_joint_angles, plot_wrench
+    from drake_pfl.plotting import plot_estimation_error, plot_joint_angles, plot_wrench
 
     summary = result.summary()
     write_json(out / "summary.json", summary)
     save_npz(out / "trajectory.npz", t=result.t, q=result.q, v=result.v, u=result.u, x_ref=result.x_ref)
     plot_joint_angles(result, out / "joint_angles.png")
     plot_wrench(result, out / "wrench.png")
+    if result.estimation is not None:
+        plot_estimation_error(result, out / "estimation_error.png")
+        save_npz(out / "estimate.npz", t=result.t, x_hat=result.estimation.x_hat, P_t=result.estimation.P_t, P=result.estimation.P)
     if meshcat is not None:
         write_text(out / "meshcat.html", meshcat.StaticHtml())
     return summary

@@ -67,8 +67,8 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
     period = 1.0 / scenario.controller.rate_hz
     wrench = controller.get_wrench_output_port()
-    if scenario.feedback == "estimated" and not sampled:
-        raise ValueError("feedback: estimated needs the sampled loop (the estimator is discrete)")
+    if scenario.feedback != "true_state" and not sampled:
+        raise ValueError(f"feedback: {scenario.feedback} needs the sampled loop (the estimator is discrete)")
     if sampled:
         zoh = builder.AddNamedSystem(
             "wrench_zoh", ZeroOrderHold(period, scenario.mechanism.num_outputs)
@@ -76,8 +76,9 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
         builder.Connect(wrench, zoh.get_input_port())
         wrench = zoh.get_output_port()
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
-    if scenario.feedback == "estimated":
+    if scenario.feedback != "true_state":
         estimator = _add_estimator(builder, scenario, plant, wrench, period)
+    if scenario.feedback == "estimated":
         builder.Connect(estimator.get_state_output_port(), controller.get_state_input_port())
     else:
         builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())

@@ -52,6 +52,30 @@ def plot_wrench(result, path, *, title=None):
     plt.close(fig)
 
 
+def plot_estimation_error(result, path, *, title=None):
+    """Estimation error x̂ - x per joint, angles above and rates below, with the
+    filter's ±2 sigma band (from its covariance, every 10 ms)."""
+    mech = result.scenario.mechanism
+    n = len(mech.joints)
+    e = result.estimation_error()
+    sigma = np.sqrt(np.diagonal(result.estimation.P, axis1=1, axis2=2))
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    for ax, part, unit in ((axes[0], slice(0, n), "rad"), (axes[1], slice(n, 2 * n), "rad/s")):
+        for i in range(part.start, part.stop):
+            (line,) = ax.plot(result.t, e[:, i], lw=0.8, label=f"$q_{i % n + 1}$")
+            ax.plot(result.estimation.P_t, 2 * sigma[:, i], ":", color=line.get_color(), lw=0.8)
+            ax.plot(result.estimation.P_t, -2 * sigma[:, i], ":", color=line.get_color(), lw=0.8)
+        ax.set_ylabel(f"estimation error [{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", ncol=5, fontsize="small")
+        rms = np.sqrt(np.mean(e[:, part] ** 2))
+        ax.set_ylim(-8 * rms, 8 * rms)
+    axes[1].set_xlabel("time [s]  (dotted: ±2σ of the filter)")
+    axes[0].set_title(title or f"{_title(result)}: estimation error")
+    save_figure(fig, path)
+    plt.close(fig)
+
+
 def plot_comparison(results, path, *, title=None):
     """Each joint under both controllers (Fig. 4a): `results` maps mode -> result."""
     first = next(iter(results.values()))

@@ -20,7 +20,7 @@ from drake_pfl.pfl_controller import CONTROLLER_MODES, PflControllerParams
 from drake_pfl.sensors import NOISE_PRESETS, SensorsConfig, measurement_channels
 from drake_pfl.state_estimator import EstimatorConfig, check_covariance
 
-FEEDBACK_MODES = ("true_state", "estimated")
+FEEDBACK_MODES = ("true_state", "estimated", "observed")
 
 
 class ScenarioError(ValueError):
@@ -52,8 +52,9 @@ class Scenario:
     # model of the URDF.
     plant: PlantParameters = dataclasses.field(default_factory=PlantParameters)
     controller: PflControllerParams = dataclasses.field(default_factory=PflControllerParams)
-    # What the controller acts on: the true plant state, or the StateEstimator's
-    # estimate from the simulated IMUs.
+    # What the controller acts on: true_state (the plant's), estimated (the
+    # StateEstimator's estimate from the simulated IMUs), or observed (the true state,
+    # with the estimator running alongside to be studied).
     feedback: str = "true_state"
     sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
     estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
@@ -283,7 +284,7 @@ def _validate_sensing(scenario, fail, check_vector, check_scalar):
         check_vector(f"{prefix}.rpy", imu.rpy, 3)
         check_scalar(f"{prefix}.rate_hz", imu.rate_hz)
         ratio = scenario.controller.rate_hz / imu.rate_hz
-        if scenario.feedback == "estimated" and (abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1):
+        if scenario.feedback != "true_state" and (abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1):
             fail(f"{prefix}.rate_hz", f"must divide controller.rate_hz = {scenario.controller.rate_hz:g} (the estimator's rate), got {imu.rate_hz:g}")
         for kind in ("accelerometer", "gyroscope", "magnetometer"):
             noise = getattr(imu, kind)

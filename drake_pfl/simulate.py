@@ -155,7 +155,7 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     state, reference = log(STATE_LOGGER), log(REFERENCE_LOGGER)
     n = plant.num_positions()
     u = held(WRENCH_LOGGER, diagram.GetSubsystemByName("wrench_zoh").get_output_port())
-    estimated = scenario.feedback == "estimated"
+    estimated = scenario.feedback != "true_state"  # an estimator ran
     if estimated:
         estimator = diagram.GetSubsystemByName(ESTIMATOR)
         x_hat = held(ESTIMATE_LOGGER, estimator.get_estimate_output_port())

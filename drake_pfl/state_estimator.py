@@ -48,7 +48,7 @@ class EstimatorConfig:
     # Process noise per sample: a full matrix, or unset for the diagonal from these
     # standard deviations (model and discretization error over one sample).
     process_covariance: list[list[float]] | None = None
-    process_std_q: float = 1e-6  # [rad]
+    process_std_q: float = 3e-6  # [rad] (set so that the filter is consistent: NEES ~ 10)
     process_std_v: float = 1e-3  # [rad/s]
     # Measurement noise: a full matrix over the measurement vector, or unset for the
     # sensors' own white-noise variances.

@@ -1,6 +1,6 @@
 """Builds a scenario's closed-loop Diagram and writes its Graphviz drawing.
 
-    python diagrams/build_closed_loop.py diagrams/case_a.yaml [--out diagrams/closed_loop.dot]
+    python diagrams/build_closed_loop.py diagrams/case_a.yaml [--out FILE.dot]
 
 Writes the Graphviz source (and an SVG beside it when Graphviz's `dot` is installed) of
 the diagram that `drake-pfl simulate` runs: the entry point for looking at what is wired
@@ -20,10 +20,10 @@ from drake_pfl.scenario import load_scenario
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("scenario")
-    parser.add_argument("--out", default=str(Path(__file__).resolve().parent / "closed_loop.dot"))
+    parser.add_argument("--out", help="the .dot file (default: beside the scenario, SCENARIO_diagram.dot)")
     args = parser.parse_args()
     diagram = build_diagram(load_scenario(args.scenario))
-    out = Path(args.out)
+    out = Path(args.out) if args.out else Path(args.scenario).with_name(Path(args.scenario).stem + "_diagram.dot")
     write_text(out, diagram.GetGraphvizString(max_depth=2))
     print(f"wrote {out}")
     if shutil.which("dot"):

@@ -56,7 +56,13 @@ def _sorted(z):
     return z[np.lexsort((z.imag, z.real))]
 
 
+def _true_state(scenario: Scenario) -> Scenario:
+    """The analysis is of plant, actuation and controller: on the true state."""
+    return scenario if scenario.feedback == "true_state" else dataclasses.replace(scenario, feedback="true_state")
+
+
 def _continuous_closed_loop(scenario: Scenario, x):
+    scenario = _true_state(scenario)
     diagram = build_diagram(scenario, sampled=False)
     return diagram, create_scenario_context(diagram, scenario, x)
 
@@ -109,7 +115,8 @@ def find_equilibrium(scenario: Scenario, *, tol=1e-9, max_iterations=50, max_ste
 
 def linearize(scenario: Scenario) -> LinearizationResult:
     """Poles of the continuous-time and eigenvalues of the sampled closed loop of
-    `scenario` (with its controller mode) at its equilibrium."""
+    `scenario` (with its controller mode) at its equilibrium, on the true state (an
+    estimator in the loop is left out)."""
     x_eq = find_equilibrium(scenario)
     diagram, context = _continuous_closed_loop(scenario, x_eq)
     A = Linearize(diagram, context, **_NO_PORTS).A()
@@ -128,7 +135,7 @@ def linearize(scenario: Scenario) -> LinearizationResult:
         output_port_index=controller.get_wrench_output_port().get_index(),
     ).D()
 
-    open_loop = build_open_loop(scenario)
+    open_loop = build_open_loop(_true_state(scenario))
     ol_context = create_scenario_context(open_loop, scenario, x_eq)
     open_loop.GetInputPort("wrench").FixValue(ol_context, u_eq)
     plant_linear = Linearize(

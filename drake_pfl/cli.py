@@ -16,7 +16,7 @@ from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 # The paper's scenarios that `reproduce` runs, in order.
-PAPER_SCENARIOS = ("planar_2dof", "case_a", "case_b", "non_equilibrium")
+PAPER_SCENARIOS = ("planar_2dof", "case_a", "case_b", "non_equilibrium", "tracking", "case_a_estimated")
 
 
 class CliError(Exception):
@@ -112,7 +112,8 @@ def _with_mode(scenario: Scenario, mode: str) -> Scenario:
 def cmd_reproduce(args) -> int:
     from drake_pfl.reproduce import reproduce
 
-    reproduce(Path(args.out), DIAGRAMS_DIR, PAPER_SCENARIOS)
+    meshcat = None if args.no_meshcat else start_meshcat()
+    reproduce(Path(args.out), DIAGRAMS_DIR, PAPER_SCENARIOS, meshcat=meshcat)
     return 0
 
 
@@ -137,6 +138,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's scenarios and write a report")
     p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.add_argument("--no-meshcat", action="store_true", help="skip the Meshcat recordings")
     p.set_defaults(func=cmd_reproduce)
     return parser
 

@@ -14,7 +14,8 @@ from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource, ZeroOrderHold
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_pfl.model import add_mechanism, apply_plant_parameters
 from drake_pfl.pfl_controller import PflController
@@ -22,6 +23,7 @@ from drake_pfl.platform_actuation import MakePlatformActuation
 from drake_pfl.scenario import Scenario
 from drake_pfl.sensors import add_imus
 from drake_pfl.state_estimator import StateEstimator, build_model
+from drake_pfl.visualization import MeshcatOverlay
 
 PLANT = "plant"
 CONTROLLER = "pfl_controller"
@@ -63,7 +65,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     controller = builder.AddNamedSystem(
         CONTROLLER, PflController(scenario.model, scenario.controller)
     )
-    reference = builder.AddNamedSystem("reference", ConstantVectorSource(scenario.x_ref()))
+    reference = builder.AddNamedSystem("reference", _reference_source(scenario))
     builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
     period = 1.0 / scenario.controller.rate_hz
     wrench = controller.get_wrench_output_port()
@@ -76,6 +78,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
         builder.Connect(wrench, zoh.get_input_port())
         wrench = zoh.get_output_port()
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
+    if meshcat is not None:
+        overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat))
+        builder.Connect(plant.get_body_poses_output_port(), overlay.get_body_poses_input_port())
+        builder.Connect(wrench, overlay.get_wrench_input_port())
     if scenario.feedback != "true_state":
         estimator = _add_estimator(builder, scenario, plant, wrench, period)
     if scenario.feedback == "estimated":
@@ -93,6 +99,20 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     diagram = builder.Build()
     diagram.set_name(f"{scenario.model}_closed_loop")
     return diagram
+
+
+def _reference_source(scenario: Scenario):
+    """A constant set point, or the sinusoidal reference as a TrajectorySource of the
+    position's cubic Hermite interpolation and its derivative (q_ref, v_ref)."""
+    if scenario.reference_trajectory is None:
+        return ConstantVectorSource(scenario.x_ref())
+    n = scenario.num_joints
+    f = scenario.reference_trajectory.frequency_hz
+    step = min(0.01, 1 / (50 * f))  # at least 50 knots per period
+    t = np.arange(0.0, scenario.duration + 1.0 + step, step)
+    x = scenario.reference_at(t)
+    q_ref = PiecewisePolynomial.CubicHermite(t, x[:, :n].T, x[:, n:].T)
+    return TrajectorySource(q_ref, output_derivative_order=1)
 
 
 def _add_estimator(builder, scenario: Scenario, plant, wrench_held, period):

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 @contextlib.contextmanager
 def atomic_path(path, suffix=None):
@@ -19,6 +22,7 @@ def atomic_path(path, suffix=None):
         dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix
     )
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_UMASK)  # as an ordinary new file (mkstemp makes it 0600)
     try:
         yield Path(tmp)
         os.replace(tmp, path)

@@ -8,6 +8,30 @@ import numpy as np  # noqa: E402
 
 from drake_pfl.io import save_figure  # noqa: E402
 
+# One style for every figure.
+STYLE = {
+    "figure.dpi": 100,
+    "font.size": 10,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "lines.linewidth": 1.4,
+    "axes.prop_cycle": matplotlib.cycler(color=["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]),
+}
+plt.rcParams.update(STYLE)
+
+
+def _save(fig, path):
+    """PNG at `path` and the same figure as PDF beside it."""
+    from pathlib import Path
+
+    path = Path(path)
+    save_figure(fig, path)
+    if path.suffix == ".png":
+        save_figure(fig, path.with_suffix(".pdf"))
+    plt.close(fig)
+    return fig
+
 CONTROLLER_LABELS = {"pfl_s": "PFL-S (standard)", "pfl_c": "PFL-C (with coupling)"}
 CONTROLLER_COLORS = {"pfl_s": "tab:blue", "pfl_c": "tab:orange"}
 WRENCH_LABELS = {"fx": r"$F_x$", "fy": r"$F_y$", "tz": r"$\tau_z$"}
@@ -28,8 +52,7 @@ def plot_joint_angles(result, path, *, title=None):
         ax.legend(loc="upper right", ncol=3)
     axes[1].set_xlabel("time [s]")
     axes[0].set_title(title or _title(result))
-    save_figure(fig, path)
-    plt.close(fig)
+    return _save(fig, path)
 
 
 def plot_wrench(result, path, *, title=None):
@@ -48,8 +71,7 @@ def plot_wrench(result, path, *, title=None):
         ax.legend(loc="upper right")
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title(title or _title(result))
-    save_figure(fig, path)
-    plt.close(fig)
+    return _save(fig, path)
 
 
 def plot_estimation_error(result, path, *, title=None):
@@ -72,8 +94,7 @@ def plot_estimation_error(result, path, *, title=None):
         ax.set_ylim(-8 * rms, 8 * rms)
     axes[1].set_xlabel("time [s]  (dotted: ±2σ of the filter)")
     axes[0].set_title(title or f"{_title(result)}: estimation error")
-    save_figure(fig, path)
-    plt.close(fig)
+    return _save(fig, path)
 
 
 def plot_comparison(results, path, *, title=None):
@@ -89,8 +110,7 @@ def plot_comparison(results, path, *, title=None):
     np.atleast_1d(axes)[0].legend(loc="upper right", ncol=2)
     np.atleast_1d(axes)[0].set_title(title or f"{first.scenario.model}: PFL-S vs PFL-C")
     np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    save_figure(fig, path)
-    plt.close(fig)
+    return _save(fig, path)
 
 
 def plot_poles(linearizations, path, *, title="Closed-loop poles"):
@@ -122,8 +142,7 @@ def plot_poles(linearizations, path, *, title="Closed-loop poles"):
     ax_all.set_title(title)
     ax_zoom.set_title("near the imaginary axis")
     ax_zoom.legend(loc="lower left")
-    save_figure(fig, path)
-    plt.close(fig)
+    return _save(fig, path)
 
 
 def _title(result):

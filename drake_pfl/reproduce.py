@@ -93,7 +93,28 @@ def run_claims(name, mechanism, results, x_eqs):
     return claims
 
 
-def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
+def tracking_claims(name, mechanism, results):
+    """Paper Fig. 3 shows tracking without numbers: report the tracking error."""
+    claims = []
+    for mode, r in results.items():
+        settled = r.t >= r.t[-1] / 3
+        e = r.q[settled] - r.x_ref[settled, : len(mechanism.joints)]
+        rms = np.sqrt(np.mean(e**2, axis=0))
+        claims.append(
+            dict(
+                scenario=name,
+                claim=f"{mode.upper().replace('_', '-')}: tracks the sinusoidal reference (RMS error after the first third)",
+                ours=", ".join(f"{j} {x:.2g} rad" for j, x in zip(mechanism.joints, rms)) + (" (diverged)" if r.diverged else ""),
+                paper="tracks (Fig. 3, no numbers)",
+                match=None,
+            )
+        )
+    return claims
+
+
+def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dict]:
+    """Runs `names` (scenario files in `scenario_dir`) with both controllers into `out`;
+    with a Meshcat, the PFL-C runs are also recorded (SCENARIO/pfl_c/meshcat.html)."""
     from drake_pfl.analysis import linearize
     from drake_pfl.cli import write_run
     from drake_pfl.plotting import plot_comparison, plot_poles
@@ -120,17 +141,22 @@ def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
         write_json(out / name / "poles.json", {m: lin.to_json() for m, lin in lins.items()})
         plot_poles(list(lins.values()), out / name / "poles.png", title=f"Closed-loop poles, {name}")
         progress(f"{name}: poles of both controllers")
-        equilibrium = not np.any(base.x_ref())
+        tracking = base.reference_trajectory is not None
+        equilibrium = not np.any(base.x_ref()) and not tracking and base.feedback == "true_state"
         if equilibrium:
             claims += pole_claims(name, mech, lins)
         results = {}
         for mode, scenario in scenarios.items():
-            results[mode] = result = simulate(scenario=scenario)
-            summary = write_run(result, out / name / mode)
+            recorder = meshcat if mode == "pfl_c" else None
+            results[mode] = result = simulate(scenario=scenario, meshcat=recorder)
+            summary = write_run(result, out / name / mode, meshcat=recorder)
             kpis.append(dict(scenario=name, controller=mode, **{k: summary[k] for k in ("response_time_s", "peak_q", "max_abs_u", "diverged", "wall_time_s")}))
             progress(f"{name} [{mode}]: {summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s")
         plot_comparison(results, out / name / "comparison.png", title=f"{name}: PFL-S vs PFL-C")
-        claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
+        if tracking:
+            claims += tracking_claims(name, mech, results)
+        else:
+            claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
         if name == "case_a":
             rt = results["pfl_c"].summary()["response_time_s"][3:5]
             claims.append(
@@ -144,7 +170,9 @@ def reproduce(out: Path, scenario_dir: Path, names) -> list[dict]:
             )
 
     write_json(out / "claims.json", {"claims": claims, "runs": kpis})
-    write_text(out / "report.md", _report(claims, kpis, time.perf_counter() - start))
+    seconds = time.perf_counter() - start
+    write_text(out / "report.md", _report(claims, kpis, seconds))
+    write_text(out / "report.html", report_html(out, names, claims, kpis, seconds))
     matched = sum(1 for c in claims if c["match"] is True)
     judged = sum(1 for c in claims if c["match"] is not None)
     print(f"{matched} of {judged} claims reproduced; report: {out / 'report.md'} "
@@ -172,3 +200,55 @@ def _report(claims, runs, seconds):
     ]
     lines += ["", f"Total time {seconds:.1f} s. Each run's figures and data are in SCENARIO/CONTROLLER/.", ""]
     return "\n".join(lines)
+
+
+def report_html(out: Path, names, claims, runs, seconds) -> str:
+    """One standalone page: each claim beside the paper's, with its verdict, then each
+    scenario's figures (linked relative to `out`)."""
+    from html import escape
+
+    verdict = {True: ("matches", "match"), False: ("differs", "differ"), None: ("compare", "compare")}
+    rows = "\n".join(
+        f"<tr><td>{escape(c['scenario'])}</td><td>{escape(c['claim'])}</td><td>{escape(c['ours'])}</td>"
+        f"<td>{escape(c['paper'])}</td><td class='{verdict[c['match']][1]}'>{verdict[c['match']][0]}</td></tr>"
+        for c in claims
+    )
+    fmt = lambda xs: ", ".join("–" if x is None else f"{x:.3g}" for x in xs)
+    run_rows = "\n".join(
+        f"<tr><td>{escape(r['scenario'])}</td><td>{escape(r['controller'])}</td><td>{fmt(r['response_time_s'])}</td>"
+        f"<td>{fmt(r['max_abs_u'])}</td><td>{r['diverged']}</td><td>{r['wall_time_s']:.2f}</td></tr>"
+        for r in runs
+    )
+    sections = []
+    for name in names:
+        figures = [f for f in ("comparison.png", "poles.png") if (out / name / f).exists()]
+        figures += [
+            f"{mode}/{f}" for mode in CONTROLLER_MODES for f in ("joint_angles.png", "wrench.png", "estimation_error.png")
+            if (out / name / mode / f).exists()
+        ]
+        recordings = [f"{mode}/meshcat.html" for mode in CONTROLLER_MODES if (out / name / mode / "meshcat.html").exists()]
+        links = " ".join(f"<a href='{name}/{r}'>Meshcat replay ({r.split('/')[0]})</a>" for r in recordings)
+        images = "\n".join(f"<figure><img src='{name}/{f}' alt='{name} {f}'><figcaption>{f}</figcaption></figure>" for f in figures)
+        sections.append(f"<section id='{name}'><h2>{escape(name)}</h2><p>{links}</p>{images}</section>")
+    matched = sum(1 for c in claims if c["match"] is True)
+    judged = sum(1 for c in claims if c["match"] is not None)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>drake-pfl: the paper's results reproduced</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; max-width: 1200px; }}
+table {{ border-collapse: collapse; margin: 1em 0; }} td, th {{ border: 1px solid #bbb; padding: 4px 8px; vertical-align: top; }}
+th {{ background: #eee; }} .match {{ background: #d7f5d7; }} .differ {{ background: #f8d0d0; font-weight: bold; }}
+.compare {{ background: #eef; }} figure {{ display: inline-block; margin: 0.5em; }} img {{ max-width: 560px; }}
+</style></head><body>
+<h1>drake-pfl: the paper's results reproduced</h1>
+<p>{matched} of {judged} claims reproduced; total time {seconds:.1f} s. Scenarios: {", ".join(f"<a href='#{n}'>{escape(n)}</a>" for n in names)}.</p>
+<table><tr><th>scenario</th><th>claim</th><th>ours</th><th>paper</th><th>verdict</th></tr>
+{rows}
+</table>
+<h2>Runs</h2>
+<table><tr><th>scenario</th><th>controller</th><th>response time [s]</th><th>max |u|</th><th>diverged</th><th>wall [s]</th></tr>
+{run_rows}
+</table>
+{"".join(sections)}
+</body></html>
+"""

@@ -28,6 +28,16 @@ class ScenarioError(ValueError):
 
 
 @dataclasses.dataclass(kw_only=True)
+class SinusoidalReference:
+    """q_ref(t) = reference.q + amplitude sin(2 pi frequency_hz t + phase), with its
+    derivative as v_ref (paper Fig. 3: tracking a sinusoidal reference)."""
+
+    amplitude: list[float] = dataclasses.field(default_factory=list)  # per joint [rad]
+    frequency_hz: float = 0.0  # must be set (positive)
+    phase: list[float] | None = None  # per joint [rad]; unset: zeros
+
+
+@dataclasses.dataclass(kw_only=True)
 class JointState:
     """Joint positions q [rad] and velocities v [rad/s]; unset means zeros."""
 
@@ -59,8 +69,10 @@ class Scenario:
     sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
     estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
     initial_state: JointState = dataclasses.field(default_factory=JointState)
-    # The set point (q_ref, v_ref) fed to the controller's reference input.
+    # The set point (q_ref, v_ref) fed to the controller's reference input, and an
+    # optional sinusoid added to it (then fed by a TrajectorySource).
     reference: JointState = dataclasses.field(default_factory=JointState)
+    reference_trajectory: SinusoidalReference | None = None
     duration: float = 30.0  # [s]
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator_config)
     random_seed: int = 0
@@ -77,6 +89,20 @@ class Scenario:
 
     def v0(self) -> np.ndarray:
         return _or_zeros(self.initial_state.v, self.num_joints)
+
+    def reference_at(self, t: np.ndarray) -> np.ndarray:
+        """(q_ref, v_ref) at the times t, (len(t), 2n)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+        x = np.tile(self.x_ref(), (len(t), 1))
+        traj = self.reference_trajectory
+        if traj is not None:
+            n = self.num_joints
+            w = 2 * np.pi * traj.frequency_hz
+            A = np.asarray(traj.amplitude, dtype=float)
+            phase = _or_zeros(traj.phase, n)
+            x[:, :n] += A * np.sin(w * t + phase)
+            x[:, n:] += A * w * np.cos(w * t + phase)
+        return x
 
     def x_ref(self) -> np.ndarray:
         n = self.num_joints
@@ -237,6 +263,11 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
     if scenario.reference.v is not None and any(scenario.reference.v):
         fail("reference.v", "must be zero: the reference is a constant set point")
     check_scalar("duration", scenario.duration)
+    traj = scenario.reference_trajectory
+    if traj is not None:
+        check_vector("reference_trajectory.amplitude", traj.amplitude, n)
+        check_vector("reference_trajectory.phase", traj.phase, n)
+        check_scalar("reference_trajectory.frequency_hz", traj.frequency_hz)
     check_scalar("divergence_velocity", scenario.divergence_velocity)
     if scenario.random_seed < 0:
         fail("random_seed", f"must be non-negative, got {scenario.random_seed}")

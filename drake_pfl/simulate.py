@@ -125,6 +125,7 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     simulator.set_monitor(monitor)
     visualizer = diagram.GetSubsystemByName(VISUALIZER) if meshcat is not None else None
     if visualizer is not None:
+        meshcat.DeleteRecording()  # a recording of this run only
         visualizer.StartRecording()
     wall_start = time.perf_counter()
     try:

@@ -117,6 +117,18 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_play(args) -> int:
+    from drake_pfl.play import PlaySession
+
+    scenario = load_scenario(args.scenario, controller=args.controller)
+    meshcat = start_meshcat()
+    session = PlaySession(scenario, meshcat, realtime_rate=args.realtime_rate)
+    print(f"open {meshcat.web_url()} ; sliders set the reference, buttons switch the controller, "
+          "push the load, reset and stop", flush=True)
+    session.run(duration=args.duration)
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-pfl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -135,6 +147,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--plot", help="draw the poles of both controllers into this PNG/PDF")
     p.set_defaults(func=cmd_linearize)
+
+    p = sub.add_parser("play", help="an interactive real-time session in Meshcat")
+    p.add_argument("scenario", help="scenario YAML file (see diagrams/)")
+    p.add_argument("--controller", choices=CONTROLLER_MODES, help="the controller to start with")
+    p.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: at Stop)")
+    p.add_argument("--realtime-rate", type=float, default=1.0, help="target real-time rate (default 1)")
+    p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("reproduce", help="run the paper's scenarios and write a report")
     p.add_argument("--out", default="results", help="output folder (default results/)")

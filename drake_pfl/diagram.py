@@ -12,7 +12,11 @@ differentiates). Every system is named; state, wrench and reference are logged.
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    ExternallyAppliedSpatialForceMultiplexer,
+    MultibodyPlant,
+)
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
@@ -38,7 +42,10 @@ COVARIANCE_LOG_PERIOD = 0.01  # [s]
 VISUALIZER = "meshcat_visualizer"
 
 
-def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | None):
+def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | None, *, disturbances=False):
+    """The plant and its actuation; with `disturbances`, also an input for more spatial
+    forces (returned third), summed with the actuation's by Drake's
+    ExternallyAppliedSpatialForceMultiplexer."""
     if meshcat is None:
         plant = builder.AddNamedSystem(PLANT, MultibodyPlant(time_step=0.0))
     else:
@@ -48,13 +55,22 @@ def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | Non
     plant.Finalize()
     actuation = builder.AddSystem(MakePlatformActuation(plant, scenario.mechanism))
     builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
-    builder.Connect(
-        actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
-    )
+    disturbance_port = None
+    if disturbances:
+        forces = builder.AddNamedSystem("spatial_forces", ExternallyAppliedSpatialForceMultiplexer(2))
+        builder.Connect(actuation.GetOutputPort("spatial_forces"), forces.get_input_port(0))
+        builder.Connect(forces.get_output_port(), plant.get_applied_spatial_force_input_port())
+        disturbance_port = forces.get_input_port(1)
+    else:
+        builder.Connect(
+            actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+        )
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
         ).set_name(VISUALIZER)
+    if disturbances:
+        return plant, actuation, disturbance_port
     return plant, actuation
 
 

@@ -1,0 +1,166 @@
+"""`drake-pfl play`: an interactive real-time session in Meshcat.
+
+Sliders set the reference of the output joints (the load's reference follows so that it
+hangs plumb: q4_ref = -q1_ref, q5_ref = -q2_ref, the small-angle plumb line); buttons
+switch between standard PFL and PFL with coupling, push the load, reset and stop. Both
+controllers run side by side in the diagram and a Drake `PortSwitch` picks the one whose
+wrench is applied; the session writes the UI's choices into the diagram's exported input
+ports between short real-time advances, so the diagram itself stays a pure Drake system.
+(Wind sliders come with the wind model.)
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import PortSwitch, ZeroOrderHold
+
+from drake_pfl.diagram import CONTROLLER, PLANT, _add_plant_and_actuation
+from drake_pfl.model import LOAD_BODY, apply_plant_parameters
+from drake_pfl.pfl_controller import CONTROLLER_MODES, PflController
+from drake_pfl.scenario import Scenario
+from drake_pfl.visualization import MeshcatOverlay
+
+BUTTON_SWITCH = "Switch PFL-S / PFL-C"
+BUTTON_PUSH = "Push the load"
+BUTTON_RESET = "Reset"
+BUTTON_STOP = "Stop"
+
+
+def build_play_diagram(scenario: Scenario, meshcat):
+    """Plant, actuation, both controllers behind a PortSwitch, a 1 kHz hold, Meshcat.
+    Exported inputs: `reference` (2n), `controller_select` (the InputPortIndex of the
+    switch input of the controller to apply; returned as {mode: index}) and `push`
+    (spatial forces on the plant)."""
+    builder = DiagramBuilder()
+    plant, actuation, push_port = _add_plant_and_actuation(builder, scenario, meshcat, disturbances=True)
+    switch = builder.AddNamedSystem("controller_switch", PortSwitch(scenario.mechanism.num_outputs))
+    reference = None
+    for mode in CONTROLLER_MODES:
+        params = dataclasses.replace(scenario.controller, mode=mode)
+        controller = builder.AddNamedSystem(f"{CONTROLLER}_{mode}", PflController(scenario.model, params))
+        builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+        if reference is None:
+            reference = builder.ExportInput(controller.get_reference_input_port(), "reference")
+        else:
+            builder.ConnectInput(reference, controller.get_reference_input_port())
+        builder.Connect(controller.get_wrench_output_port(), switch.DeclareInputPort(mode))
+    # The selector's value for each controller: the index of its switch input port.
+    diagram_select = {mode: switch.GetInputPort(mode).get_index() for mode in CONTROLLER_MODES}
+    builder.ExportInput(switch.get_port_selector_input_port(), "controller_select")
+    zoh = builder.AddNamedSystem("wrench_zoh", ZeroOrderHold(1.0 / scenario.controller.rate_hz, scenario.mechanism.num_outputs))
+    builder.Connect(switch.get_output_port(), zoh.get_input_port())
+    builder.Connect(zoh.get_output_port(), actuation.GetInputPort("wrench"))
+    builder.ExportInput(push_port, "push")
+    overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat))
+    builder.Connect(plant.get_body_poses_output_port(), overlay.get_body_poses_input_port())
+    builder.Connect(zoh.get_output_port(), overlay.get_wrench_input_port())
+    diagram = builder.Build()
+    diagram.set_name(f"{scenario.model}_play")
+    return diagram, diagram_select
+
+
+class PlaySession:
+    """One interactive session; `run()` is the UI loop, the other methods are what its
+    buttons and sliders do."""
+
+    def __init__(self, scenario: Scenario, meshcat, *, push_force=5.0, push_duration=0.2, realtime_rate=1.0):
+        self._scenario, self._meshcat = scenario, meshcat
+        self._push_force, self._push_duration = push_force, push_duration
+        self.diagram, self._select = build_play_diagram(scenario, meshcat)
+        self.plant = self.diagram.GetSubsystemByName(PLANT)
+        self._load = self.plant.GetBodyByName(LOAD_BODY)
+        self.simulator = Simulator(self.diagram)
+        ApplySimulatorConfig(scenario.simulator, self.simulator)
+        self.simulator.set_target_realtime_rate(realtime_rate)
+        self.context = self.simulator.get_mutable_context()
+        self.mode = scenario.controller.mode
+        self._push_until = -1.0
+        n = scenario.num_joints
+        self._ref_joints = scenario.mechanism.num_outputs
+        q_ref = scenario.x_ref()[:n]
+        self._sliders = []
+        for i, joint in enumerate(scenario.mechanism.joints[: self._ref_joints]):
+            name = f"{joint} reference [rad]"
+            limit = np.pi if joint in scenario.mechanism.wrapped_joints else 0.6
+            meshcat.AddSlider(name, -limit, limit, 0.01, float(q_ref[i]))
+            self._sliders.append(name)
+        for button in (BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP):
+            meshcat.AddButton(button)
+        self._clicks = {b: 0 for b in (BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP)}
+        self.reset()
+
+    def reference(self) -> np.ndarray:
+        """(q_ref, 0) from the sliders; the load's reference keeps it plumb."""
+        s, mech = self._scenario, self._scenario.mechanism
+        n = s.num_joints
+        x_ref = np.zeros(2 * n)
+        for i, name in enumerate(self._sliders):
+            x_ref[i] = self._meshcat.GetSliderValue(name)
+        for c in range(mech.num_passive):
+            x_ref[mech.num_outputs + c] = -x_ref[c]
+        return x_ref
+
+    def set_inputs(self):
+        d, c = self.diagram, self.context
+        d.GetInputPort("reference").FixValue(c, self.reference())
+        d.GetInputPort("controller_select").FixValue(c, self._select[self.mode])
+        push = []
+        if c.get_time() < self._push_until:
+            f = ExternallyAppliedSpatialForce()
+            f.body_index = self._load.index()
+            f.p_BoBq_B = np.zeros(3)
+            f.F_Bq_W = SpatialForce(np.zeros(3), [self._push_force, 0.0, 0.0])
+            push = [f]
+        d.GetInputPort("push").FixValue(c, push)
+
+    def toggle_controller(self):
+        self.mode = "pfl_s" if self.mode == "pfl_c" else "pfl_c"
+        print(f"controller: {self.mode}", flush=True)
+
+    def push(self):
+        self._push_until = self.context.get_time() + self._push_duration
+        print(f"push: {self._push_force:g} N along +x on the load for {self._push_duration:g} s", flush=True)
+
+    def reset(self):
+        s = self._scenario
+        self.context.SetTime(0.0)
+        self.diagram.SetDefaultContext(self.context)
+        plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        apply_plant_parameters(self.plant, plant_context, s.plant)
+        self.plant.SetPositionsAndVelocities(plant_context, np.concatenate((s.q0(), s.v0())))
+        self._push_until = -1.0
+        self.set_inputs()
+        self.simulator.Initialize()
+
+    def poll(self) -> bool:
+        """Acts on new button clicks; False once Stop was clicked."""
+        actions = {BUTTON_SWITCH: self.toggle_controller, BUTTON_PUSH: self.push, BUTTON_RESET: self.reset}
+        for button in self._clicks:
+            clicks = self._meshcat.GetButtonClicks(button)
+            if clicks > self._clicks[button]:
+                self._clicks[button] = clicks
+                if button == BUTTON_STOP:
+                    return False
+                actions[button]()
+        return True
+
+    def step(self, dt=0.05):
+        self.set_inputs()
+        self.simulator.AdvanceTo(self.context.get_time() + dt)
+
+    def run(self, duration=None):
+        """The UI loop, until Stop (or `duration` seconds of simulated time)."""
+        start = time.perf_counter()
+        while self.poll():
+            if duration is not None and self.context.get_time() >= duration:
+                break
+            self.step()
+        print(f"stopped at t = {self.context.get_time():.1f} s after {time.perf_counter() - start:.1f} s", flush=True)
+
+    def state(self) -> np.ndarray:
+        return self.plant.GetPositionsAndVelocities(self.plant.GetMyContextFromRoot(self.context))

@@ -1,0 +1,66 @@
+"""The interactive session: its controls exist and each does what it says."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from drake_pfl.play import BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP, BUTTON_SWITCH, PlaySession
+from drake_pfl.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    return Meshcat(MeshcatParams(host="localhost"))
+
+
+def session(meshcat, diagrams_dir, name="case_a"):
+    meshcat.Delete()
+    for b in meshcat.GetButtonNames():
+        meshcat.DeleteButton(b)
+    for s in meshcat.GetSliderNames():
+        meshcat.DeleteSlider(s)
+    return PlaySession(load_scenario(diagrams_dir / f"{name}.yaml"), meshcat, realtime_rate=0.0)
+
+
+def advance(s, seconds):
+    for _ in range(int(round(seconds / 0.05))):
+        s.step()
+
+
+def test_controls_exist(meshcat, diagrams_dir):
+    s = session(meshcat, diagrams_dir)
+    assert set(meshcat.GetButtonNames()) >= {BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP}
+    assert meshcat.GetSliderNames() == ["q1 reference [rad]", "q2 reference [rad]", "q3 reference [rad]"]
+    assert s.poll() is True  # no clicks yet
+
+
+def test_reference_sliders_move_the_set_point(meshcat, diagrams_dir):
+    s = session(meshcat, diagrams_dir)
+    meshcat.SetSliderValue("q1 reference [rad]", 0.2)
+    np.testing.assert_allclose(s.reference()[:5], [0.2, 0, 0, -0.2, 0])
+    advance(s, 20.0)
+    q = s.state()[:5]
+    assert abs(q[0] - 0.2) < 0.02 and abs(q[3] + 0.2) < 0.02
+
+
+def test_switch_push_and_reset(meshcat, diagrams_dir):
+    s = session(meshcat, diagrams_dir)
+    advance(s, 15.0)  # PFL-C has settled
+    assert s.mode == "pfl_c" and np.abs(s.state()[:5]).max() < 1e-2
+    s.toggle_controller()
+    assert s.mode == "pfl_s"
+    s.push()
+    advance(s, 0.5)
+    assert np.abs(s.state()[:2]).max() > 1e-3  # the push (along the world x) swings q2
+    advance(s, 10.0)  # standard PFL: the cable keeps swinging
+    swing = []
+    for _ in range(60):
+        s.step()
+        swing.append(s.state()[:2])
+    assert np.ptp(swing, axis=0).max() > 1e-3
+    s.toggle_controller()  # back to PFL-C: everything settles again
+    advance(s, 20.0)
+    assert np.abs(s.state()[:5]).max() < 2e-3
+    s.reset()
+    assert s.context.get_time() == 0.0
+    np.testing.assert_allclose(s.state()[:5], [0.1, 0.2, 0.4, -0.1, -0.2])

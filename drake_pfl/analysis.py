@@ -18,6 +18,7 @@ from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from drake_pfl.diagram import CONTROLLER, PLANT, build_diagram, build_open_loop, create_scenario_context
 from drake_pfl.scenario import Scenario
+from drake_pfl.wind import WindConfig
 
 
 @dataclasses.dataclass
@@ -57,8 +58,11 @@ def _sorted(z):
 
 
 def _true_state(scenario: Scenario) -> Scenario:
-    """The analysis is of plant, actuation and controller: on the true state."""
-    return scenario if scenario.feedback == "true_state" else dataclasses.replace(scenario, feedback="true_state")
+    """The analysis is of plant, actuation and controller: on the true state, in still
+    air (quadratic drag has no linear part at rest in still air)."""
+    if scenario.feedback == "true_state" and scenario.wind.is_calm():
+        return scenario
+    return dataclasses.replace(scenario, feedback="true_state", wind=WindConfig())
 
 
 def _continuous_closed_loop(scenario: Scenario, x):

@@ -16,7 +16,9 @@ from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 # The paper's scenarios that `reproduce` runs, in order.
-PAPER_SCENARIOS = ("planar_2dof", "case_a", "case_b", "non_equilibrium", "tracking", "case_a_estimated")
+PAPER_SCENARIOS = (
+    "planar_2dof", "case_a", "case_b", "non_equilibrium", "tracking", "wind_heavy_load", "case_a_estimated",
+)
 
 
 class CliError(Exception):

@@ -28,6 +28,7 @@ from drake_pfl.scenario import Scenario
 from drake_pfl.sensors import add_imus
 from drake_pfl.state_estimator import StateEstimator, build_model
 from drake_pfl.visualization import MeshcatOverlay
+from drake_pfl.wind import AerodynamicDrag, MakeWindSource
 
 PLANT = "plant"
 CONTROLLER = "pfl_controller"
@@ -40,12 +41,13 @@ ESTIMATE_LOGGER = "estimate_logger"
 COVARIANCE_LOGGER = "covariance_logger"
 COVARIANCE_LOG_PERIOD = 0.01  # [s]
 VISUALIZER = "meshcat_visualizer"
+WIND_LOGGER = "wind_logger"
 
 
-def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | None, *, disturbances=False):
-    """The plant and its actuation; with `disturbances`, also an input for more spatial
-    forces (returned third), summed with the actuation's by Drake's
-    ExternallyAppliedSpatialForceMultiplexer."""
+def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | None, *, disturbances: int = 0):
+    """The plant and its actuation; with `disturbances` > 0, also that many inputs for
+    more spatial forces (returned third, as a list), summed with the actuation's by
+    Drake's ExternallyAppliedSpatialForceMultiplexer."""
     if meshcat is None:
         plant = builder.AddNamedSystem(PLANT, MultibodyPlant(time_step=0.0))
     else:
@@ -55,12 +57,11 @@ def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | Non
     plant.Finalize()
     actuation = builder.AddSystem(MakePlatformActuation(plant, scenario.mechanism))
     builder.Connect(plant.get_body_poses_output_port(), actuation.GetInputPort("body_poses"))
-    disturbance_port = None
     if disturbances:
-        forces = builder.AddNamedSystem("spatial_forces", ExternallyAppliedSpatialForceMultiplexer(2))
+        forces = builder.AddNamedSystem("spatial_forces", ExternallyAppliedSpatialForceMultiplexer(1 + disturbances))
         builder.Connect(actuation.GetOutputPort("spatial_forces"), forces.get_input_port(0))
         builder.Connect(forces.get_output_port(), plant.get_applied_spatial_force_input_port())
-        disturbance_port = forces.get_input_port(1)
+        disturbance_ports = [forces.get_input_port(1 + i) for i in range(disturbances)]
     else:
         builder.Connect(
             actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
@@ -70,14 +71,19 @@ def _add_plant_and_actuation(builder, scenario: Scenario, meshcat: Meshcat | Non
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
         ).set_name(VISUALIZER)
     if disturbances:
-        return plant, actuation, disturbance_port
+        return plant, actuation, disturbance_ports
     return plant, actuation
 
 
 def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled: bool = True):
     """The closed loop of `scenario`. Use `create_scenario_context` for its context."""
     builder = DiagramBuilder()
-    plant, actuation = _add_plant_and_actuation(builder, scenario, meshcat)
+    windy = not scenario.wind.is_calm()
+    if windy:
+        plant, actuation, (disturbance,) = _add_plant_and_actuation(builder, scenario, meshcat, disturbances=1)
+        wind = _add_wind(builder, scenario, plant, disturbance)
+    else:
+        plant, actuation = _add_plant_and_actuation(builder, scenario, meshcat)
     controller = builder.AddNamedSystem(
         CONTROLLER, PflController(scenario.model, scenario.controller)
     )
@@ -95,9 +101,11 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
         wrench = zoh.get_output_port()
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
     if meshcat is not None:
-        overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat))
+        overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat, with_wind=windy))
         builder.Connect(plant.get_body_poses_output_port(), overlay.get_body_poses_input_port())
         builder.Connect(wrench, overlay.get_wrench_input_port())
+        if windy:
+            builder.Connect(wind, overlay.get_wind_input_port())
     if scenario.feedback != "true_state":
         estimator = _add_estimator(builder, scenario, plant, wrench, period)
     if scenario.feedback == "estimated":
@@ -115,6 +123,17 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, sampled
     diagram = builder.Build()
     diagram.set_name(f"{scenario.model}_closed_loop")
     return diagram
+
+
+def _add_wind(builder, scenario: Scenario, plant, disturbance_port):
+    """The wind source and the drag it makes on platform and load; returns the wind port."""
+    source = builder.AddSystem(MakeWindSource(scenario.wind, scenario.duration))
+    drag = builder.AddNamedSystem("aerodynamic_drag", AerodynamicDrag(plant, scenario.wind))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), drag.get_body_velocities_input_port())
+    builder.Connect(source.get_output_port(), drag.get_wind_input_port())
+    builder.Connect(drag.get_output_port(), disturbance_port)
+    LogVectorOutput(source.get_output_port(), builder, publish_period=1.0 / scenario.controller.rate_hz).set_name(WIND_LOGGER)
+    return source.get_output_port()
 
 
 def _reference_source(scenario: Scenario):

@@ -2,11 +2,12 @@
 
 Sliders set the reference of the output joints (the load's reference follows so that it
 hangs plumb: q4_ref = -q1_ref, q5_ref = -q2_ref, the small-angle plumb line); buttons
-switch between standard PFL and PFL with coupling, push the load, reset and stop. Both
+switch between standard PFL and PFL with coupling, push the load, reset and stop; two more
+sliders set the wind (speed, and the direction it blows towards), which acts through the
+scenario's drag areas. Both
 controllers run side by side in the diagram and a Drake `PortSwitch` picks the one whose
 wrench is applied; the session writes the UI's choices into the diagram's exported input
 ports between short real-time advances, so the diagram itself stays a pure Drake system.
-(Wind sliders come with the wind model.)
 """
 
 import dataclasses
@@ -24,8 +25,11 @@ from drake_pfl.model import LOAD_BODY, apply_plant_parameters
 from drake_pfl.pfl_controller import CONTROLLER_MODES, PflController
 from drake_pfl.scenario import Scenario
 from drake_pfl.visualization import MeshcatOverlay
+from drake_pfl.wind import AerodynamicDrag
 
 BUTTON_SWITCH = "Switch PFL-S / PFL-C"
+SLIDER_WIND_SPEED = "wind speed [m/s]"
+SLIDER_WIND_DIRECTION = "wind towards [deg from x]"
 BUTTON_PUSH = "Push the load"
 BUTTON_RESET = "Reset"
 BUTTON_STOP = "Stop"
@@ -37,7 +41,11 @@ def build_play_diagram(scenario: Scenario, meshcat):
     switch input of the controller to apply; returned as {mode: index}) and `push`
     (spatial forces on the plant)."""
     builder = DiagramBuilder()
-    plant, actuation, push_port = _add_plant_and_actuation(builder, scenario, meshcat, disturbances=True)
+    plant, actuation, (push_port, drag_port) = _add_plant_and_actuation(builder, scenario, meshcat, disturbances=2)
+    drag = builder.AddNamedSystem("aerodynamic_drag", AerodynamicDrag(plant, scenario.wind))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), drag.get_body_velocities_input_port())
+    builder.Connect(drag.get_output_port(), drag_port)
+    wind = builder.ExportInput(drag.get_wind_input_port(), "wind_velocity_W")
     switch = builder.AddNamedSystem("controller_switch", PortSwitch(scenario.mechanism.num_outputs))
     reference = None
     for mode in CONTROLLER_MODES:
@@ -56,9 +64,10 @@ def build_play_diagram(scenario: Scenario, meshcat):
     builder.Connect(switch.get_output_port(), zoh.get_input_port())
     builder.Connect(zoh.get_output_port(), actuation.GetInputPort("wrench"))
     builder.ExportInput(push_port, "push")
-    overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat))
+    overlay = builder.AddNamedSystem("meshcat_overlay", MeshcatOverlay(plant, scenario.mechanism, meshcat, with_wind=True))
     builder.Connect(plant.get_body_poses_output_port(), overlay.get_body_poses_input_port())
     builder.Connect(zoh.get_output_port(), overlay.get_wrench_input_port())
+    builder.ConnectInput(wind, overlay.get_wind_input_port())
     diagram = builder.Build()
     diagram.set_name(f"{scenario.model}_play")
     return diagram, diagram_select
@@ -89,6 +98,8 @@ class PlaySession:
             limit = np.pi if joint in scenario.mechanism.wrapped_joints else 0.6
             meshcat.AddSlider(name, -limit, limit, 0.01, float(q_ref[i]))
             self._sliders.append(name)
+        meshcat.AddSlider(SLIDER_WIND_SPEED, 0.0, 15.0, 0.1, 0.0)
+        meshcat.AddSlider(SLIDER_WIND_DIRECTION, -180.0, 180.0, 1.0, 45.0)
         for button in (BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP):
             meshcat.AddButton(button)
         self._clicks = {b: 0 for b in (BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP)}
@@ -105,8 +116,16 @@ class PlaySession:
             x_ref[mech.num_outputs + c] = -x_ref[c]
         return x_ref
 
+    def wind(self) -> np.ndarray:
+        """The wind from the sliders: speed [m/s], blowing towards the direction [deg]
+        measured from the world x towards y."""
+        speed = self._meshcat.GetSliderValue(SLIDER_WIND_SPEED)
+        direction = np.radians(self._meshcat.GetSliderValue(SLIDER_WIND_DIRECTION))
+        return speed * np.array([np.cos(direction), np.sin(direction), 0.0])
+
     def set_inputs(self):
         d, c = self.diagram, self.context
+        d.GetInputPort("wind_velocity_W").FixValue(c, self.wind())
         d.GetInputPort("reference").FixValue(c, self.reference())
         d.GetInputPort("controller_select").FixValue(c, self._select[self.mode])
         push = []

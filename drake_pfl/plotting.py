@@ -52,6 +52,7 @@ def plot_joint_angles(result, path, *, title=None):
         ax.legend(loc="upper right", ncol=3)
     axes[1].set_xlabel("time [s]")
     axes[0].set_title(title or _title(result))
+    _shade_wind(result, axes)
     return _save(fig, path)
 
 
@@ -71,6 +72,7 @@ def plot_wrench(result, path, *, title=None):
         ax.legend(loc="upper right")
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title(title or _title(result))
+    _shade_wind(result, axes)
     return _save(fig, path)
 
 
@@ -128,6 +130,15 @@ def plot_poles(linearizations, path, *, title="Closed-loop poles"):
                 color=CONTROLLER_COLORS[lin.controller],
                 label=CONTROLLER_LABELS[lin.controller],
             )
+    by_mode = {lin.controller: lin for lin in linearizations}
+    if {"pfl_s", "pfl_c"} <= set(by_mode):
+        # The shift the coupling makes (green arrows): each PFL-S pole on the imaginary
+        # axis to the nearest PFL-C pole.
+        targets = by_mode["pfl_c"].poles
+        for z in by_mode["pfl_s"].poles[np.abs(by_mode["pfl_s"].poles.real) < 1e-6]:
+            w = targets[np.argmin(np.abs(targets - z))]
+            ax_zoom.annotate("", xy=(w.real, w.imag), xytext=(z.real, z.imag),
+                             arrowprops=dict(arrowstyle="->", color="tab:green", lw=1.5))
     slow = np.concatenate([lin.poles[np.abs(lin.poles) < 10] for lin in linearizations])
     if slow.size:
         span = max(1.0, np.abs(slow.real).max(), np.abs(slow.imag).max()) * 1.2
@@ -143,6 +154,13 @@ def plot_poles(linearizations, path, *, title="Closed-loop poles"):
     ax_zoom.set_title("near the imaginary axis")
     ax_zoom.legend(loc="lower left")
     return _save(fig, path)
+
+
+def _shade_wind(result, axes):
+    """The wind windows in orange, as in the paper's Fig. 6."""
+    for window in result.scenario.wind.windows:
+        for ax in axes:
+            ax.axvspan(window.start, min(window.end, result.t[-1]), color="tab:orange", alpha=0.15, lw=0)
 
 
 def _title(result):

@@ -8,11 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from drake_pfl.io import write_json, write_text
+from drake_pfl.model import PlantParameters
 from drake_pfl.pfl_controller import CONTROLLER_MODES
 from drake_pfl.scenario import load_scenario
 
 # Paper, Table II (nominal row): response time of q4, q5 [s].
 PAPER_RESPONSE_TIME_Q4_Q5 = (8.33, 8.6)
+# Paper, section IV-C: steady-state error under wind with the heavy load, q1 q2 q4 q5 [rad].
+PAPER_WIND_STEADY_STATE_ERROR = (0.016, -0.016, 0.009, -0.009)
 
 # Tolerances of the verdicts below.
 AXIS_TOL = 1e-6  # |Re s| of a pole "on the imaginary axis" [1/s]
@@ -93,6 +96,35 @@ def run_claims(name, mechanism, results, x_eqs):
     return claims
 
 
+def wind_claims(name, mechanism, results):
+    """Paper section IV-C (Fig. 6): errors while the wind blows, the compensating force,
+    and the recovery afterwards; PFL-C."""
+    r = results["pfl_c"]
+    windows = r.scenario.wind.windows
+    start, end = windows[0].start, windows[0].end
+    during = (r.t > end - 3.0) & (r.t < end)  # the last 3 s of the window: steady state
+    q = r.q[during].mean(axis=0)[[0, 1, 3, 4]]
+    u = r.u[during].mean(axis=0)
+    f_W = np.array([-u[1], u[0]])  # at q ~ 0: x_C = +y_W, y_C = -x_W
+    after = np.abs(r.q[-1]).max()
+    signs = np.sign(q) == np.sign(PAPER_WIND_STEADY_STATE_ERROR)
+    labels = ("q1", "q2", "q4", "q5")
+    return [
+        dict(scenario=name, claim="PFL-C: steady-state error during the wind (q1, q2, q4, q5)",
+             ours=", ".join(f"{j} {x:+.4f}" for j, x in zip(labels, q)) + " rad",
+             paper=", ".join(f"{j} {x:+.3f}" for j, x in zip(labels, PAPER_WIND_STEADY_STATE_ERROR)) + " rad",
+             match=None),
+        dict(scenario=name, claim="PFL-C: signs of those errors", ours=" ".join("+" if x > 0 else "-" for x in q),
+             paper="+ - + -", match=bool(signs.all())),
+        dict(scenario=name, claim="PFL-C: F_x, F_y act along -x and -y of the world against the wind",
+             ours=f"force in the world ({f_W[0]:+.2f}, {f_W[1]:+.2f}) N", paper="along -x and -y",
+             match=bool(f_W[0] < 0 and f_W[1] < 0)),
+        dict(scenario=name, claim="PFL-C: stabilizes again after the wind",
+             ours=f"max |q| = {after:.1e} rad at {r.t[-1]:.0f} s ({r.t[-1] - end:.0f} s after)", paper="stabilizes",
+             match=bool(not r.diverged and after < 0.05 * np.abs(q).max())),
+    ]
+
+
 def tracking_claims(name, mechanism, results):
     """Paper Fig. 3 shows tracking without numbers: report the tracking error."""
     claims = []
@@ -142,7 +174,9 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
         plot_poles(list(lins.values()), out / name / "poles.png", title=f"Closed-loop poles, {name}")
         progress(f"{name}: poles of both controllers")
         tracking = base.reference_trajectory is not None
-        equilibrium = not np.any(base.x_ref()) and not tracking and base.feedback == "true_state"
+        windy = not base.wind.is_calm()
+        nominal = base.plant == PlantParameters()
+        equilibrium = not np.any(base.x_ref()) and not tracking and not windy and nominal and base.feedback == "true_state"
         if equilibrium:
             claims += pole_claims(name, mech, lins)
         results = {}
@@ -155,6 +189,8 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
         plot_comparison(results, out / name / "comparison.png", title=f"{name}: PFL-S vs PFL-C")
         if tracking:
             claims += tracking_claims(name, mech, results)
+        elif windy:
+            claims += wind_claims(name, mech, results)
         else:
             claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
         if name == "case_a":

@@ -19,6 +19,7 @@ from drake_pfl.model import MECHANISMS, PlantParameters, get_mechanism
 from drake_pfl.pfl_controller import CONTROLLER_MODES, PflControllerParams
 from drake_pfl.sensors import NOISE_PRESETS, SensorsConfig, measurement_channels
 from drake_pfl.state_estimator import EstimatorConfig, check_covariance
+from drake_pfl.wind import WindConfig
 
 FEEDBACK_MODES = ("true_state", "estimated", "observed")
 
@@ -68,6 +69,8 @@ class Scenario:
     feedback: str = "true_state"
     sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
     estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
+    # Wind on the platform and the load through quadratic drag (calm by default).
+    wind: WindConfig = dataclasses.field(default_factory=WindConfig)
     initial_state: JointState = dataclasses.field(default_factory=JointState)
     # The set point (q_ref, v_ref) fed to the controller's reference input, and an
     # optional sinusoid added to it (then fed by a TrajectorySource).
@@ -286,6 +289,7 @@ def validate_scenario(scenario: Scenario, *, source: str = "scenario") -> None:
     if scenario.feedback not in FEEDBACK_MODES:
         fail("feedback", f"is {scenario.feedback!r}; allowed values: {', '.join(FEEDBACK_MODES)}")
     _validate_sensing(scenario, fail, check_vector, check_scalar)
+    _validate_wind(scenario.wind, fail, check_vector, check_scalar)
 
     s = scenario.simulator
     schemes = GetIntegrationSchemes()
@@ -337,6 +341,26 @@ def _validate_sensing(scenario, fail, check_vector, check_scalar):
     check_covariance(est.initial_covariance, 2 * n, "estimator.initial_covariance", fail)
     check_covariance(est.process_covariance, 2 * n, "estimator.process_covariance", fail)
     check_covariance(est.measurement_covariance, ny, "estimator.measurement_covariance", fail)
+
+
+def _validate_wind(wind, fail, check_vector, check_scalar):
+    for i, window in enumerate(wind.windows):
+        field = f"wind.windows[{i}]"
+        check_vector(f"{field}.velocity", window.velocity, 3)
+        if not (math.isfinite(window.start) and math.isfinite(window.end) and 0 <= window.start < window.end):
+            fail(field, f"needs 0 <= start < end, got start {window.start}, end {window.end}")
+    for name in ("platform_drag_area", "load_drag_area"):
+        value = getattr(wind, name)
+        if not (math.isfinite(value) and value >= 0):
+            fail(f"wind.{name}", f"must be zero or positive, got {value!r}")
+    check_scalar("wind.air_density", wind.air_density)
+    if wind.turbulence is not None:
+        tb = wind.turbulence
+        check_vector("wind.turbulence.sigma", tb.sigma, 3)
+        if any(x < 0 for x in tb.sigma):
+            fail("wind.turbulence.sigma", f"must be zero or positive, got {tb.sigma}")
+        for name in ("length_scale", "airspeed", "sample_period"):
+            check_scalar(f"wind.turbulence.{name}", getattr(tb, name))
 
 
 def _scalar_checker(fail):

@@ -4,6 +4,8 @@
 is running:
 - an arrow for the commanded force [Fx, Fy] on the platform (in the world, from the
   yaw-free cable frame C), 1 m per `force_scale` newtons, capped at `max_arrow_length`;
+- with wind, a blue arrow for the wind velocity, pointing downwind onto the platform,
+  1 m per `wind_scale` m/s;
 - a fading trail of the load's path: the last `trail_length` positions, one every
   `trail_period` seconds, kept in the system's discrete state.
 """
@@ -19,13 +21,14 @@ from drake_pfl.model import LOAD_BODY, WRENCH_FRAME, WRENCH_COMPONENT_ROWS
 
 FORCE_COLOR = Rgba(0.85, 0.1, 0.1, 0.9)
 TRAIL_COLOR = (0.95, 0.65, 0.1)
+WIND_COLOR = Rgba(0.2, 0.6, 0.95, 0.8)
 
 
 class MeshcatOverlay(LeafSystem):
     """Input ports `body_poses` (the plant's) and `wrench` (u, as applied)."""
 
-    def __init__(self, plant, mechanism, meshcat, *, publish_period=1 / 32, force_scale=200.0,
-                 max_arrow_length=2.5, trail_length=25, trail_period=0.1, prefix="overlay"):
+    def __init__(self, plant, mechanism, meshcat, *, with_wind=False, publish_period=1 / 32, force_scale=200.0,
+                 wind_scale=5.0, max_arrow_length=2.5, trail_length=25, trail_period=0.1, prefix="overlay"):
         super().__init__()
         self._meshcat, self._prefix = meshcat, prefix
         C = plant.GetFrameByName(WRENCH_FRAME)
@@ -36,13 +39,16 @@ class MeshcatOverlay(LeafSystem):
         self._scale, self._max_length = force_scale, max_arrow_length
         self._poses = self.DeclareAbstractInputPort("body_poses", Value[List[RigidTransform]]([]))
         self._wrench = self.DeclareVectorInputPort("wrench", mechanism.num_outputs)
+        self._wind = self.DeclareVectorInputPort("wind_velocity_W", 3) if with_wind else None
+        self._wind_scale = wind_scale
         self._trail_length = trail_length
         self._trail_index = self.DeclareDiscreteState(np.full(3 * trail_length, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(trail_period, 0.0, self._UpdateTrail)
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._Publish)
         self._arrow = f"{prefix}/force"
-        meshcat.SetObject(f"{self._arrow}/shaft", Cylinder(0.02, 1.0), FORCE_COLOR)
-        meshcat.SetObject(f"{self._arrow}/tip", Sphere(0.05), FORCE_COLOR)
+        for arrow, color in ((self._arrow, FORCE_COLOR), (f"{prefix}/wind", WIND_COLOR)):
+            meshcat.SetObject(f"{arrow}/shaft", Cylinder(0.02, 1.0), color)
+            meshcat.SetObject(f"{arrow}/tip", Sphere(0.05), color)
         for i in range(trail_length):
             fade = 1.0 - i / trail_length
             meshcat.SetObject(f"{prefix}/trail/{i}", Sphere(0.025 + 0.02 * fade), Rgba(*TRAIL_COLOR, 0.15 + 0.75 * fade))
@@ -52,6 +58,20 @@ class MeshcatOverlay(LeafSystem):
 
     def get_wrench_input_port(self):
         return self._wrench
+
+    def get_wind_input_port(self):
+        return self._wind
+
+    def _draw_arrow(self, path, p, d, t):
+        """An arrow from p along d (its length capped)."""
+        mc = self._meshcat
+        length = min(np.linalg.norm(d), self._max_length)
+        if length > 1e-3:
+            R = RotationMatrix.MakeFromOneVector(d, 2)  # z along the arrow
+            mc.SetTransform(f"{path}/shaft", RigidTransform(R, p + 0.5 * length * R.col(2)), time_in_recording=t)
+            mc.SetProperty(f"{path}/shaft", "scale", [1.0, 1.0, length], time_in_recording=t)
+            mc.SetTransform(f"{path}/tip", RigidTransform(p + length * R.col(2)), time_in_recording=t)
+        mc.SetProperty(path, "visible", bool(length > 1e-3), time_in_recording=t)
 
     def _UpdateTrail(self, context, discrete_state):
         p_WL = self._poses.Eval(context)[self._load_body].translation()
@@ -66,17 +86,12 @@ class MeshcatOverlay(LeafSystem):
         f_C = np.zeros(3)
         for row, axis in zip(self._force_rows, self._force_axes):
             f_C[axis] = u[row]
-        f_W = X_WC.rotation() @ f_C
-        magnitude = np.linalg.norm(f_W)
-        length = min(magnitude / self._scale, self._max_length)
+        self._draw_arrow(self._arrow, X_WC.translation(), X_WC.rotation() @ f_C / self._scale, t)
+        if self._wind is not None:
+            # The wind arrow points downwind, ending at the platform.
+            w = self._wind.Eval(context) / self._wind_scale
+            self._draw_arrow(f"{self._prefix}/wind", X_WC.translation() - w, w, t)
         mc = self._meshcat
-        if length > 1e-3:
-            R = RotationMatrix.MakeFromOneVector(f_W / magnitude, 2)  # z along the force
-            p = X_WC.translation()
-            mc.SetTransform(f"{self._arrow}/shaft", RigidTransform(R, p + 0.5 * length * R.col(2)), time_in_recording=t)
-            mc.SetProperty(f"{self._arrow}/shaft", "scale", [1.0, 1.0, length], time_in_recording=t)
-            mc.SetTransform(f"{self._arrow}/tip", RigidTransform(p + length * R.col(2)), time_in_recording=t)
-        mc.SetProperty(self._arrow, "visible", bool(length > 1e-3), time_in_recording=t)
         trail = context.get_discrete_state(self._trail_index).get_value().reshape(-1, 3)
         for i, p in enumerate(trail):
             visible = bool(np.isfinite(p).all())

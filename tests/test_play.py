@@ -30,7 +30,10 @@ def advance(s, seconds):
 def test_controls_exist(meshcat, diagrams_dir):
     s = session(meshcat, diagrams_dir)
     assert set(meshcat.GetButtonNames()) >= {BUTTON_SWITCH, BUTTON_PUSH, BUTTON_RESET, BUTTON_STOP}
-    assert meshcat.GetSliderNames() == ["q1 reference [rad]", "q2 reference [rad]", "q3 reference [rad]"]
+    assert meshcat.GetSliderNames() == [
+        "q1 reference [rad]", "q2 reference [rad]", "q3 reference [rad]",
+        "wind speed [m/s]", "wind towards [deg from x]",
+    ]
     assert s.poll() is True  # no clicks yet
 
 
@@ -64,3 +67,15 @@ def test_switch_push_and_reset(meshcat, diagrams_dir):
     s.reset()
     assert s.context.get_time() == 0.0
     np.testing.assert_allclose(s.state()[:5], [0.1, 0.2, 0.4, -0.1, -0.2])
+
+
+def test_wind_sliders_blow_the_platform_downwind(meshcat, diagrams_dir):
+    s = session(meshcat, diagrams_dir)
+    advance(s, 12.0)
+    meshcat.SetSliderValue("wind speed [m/s]", 10.0)
+    meshcat.SetSliderValue("wind towards [deg from x]", 90.0)  # towards +y
+    np.testing.assert_allclose(s.wind(), [0.0, 10.0, 0.0], atol=1e-12)
+    advance(s, 8.0)
+    # Blown towards +y: a positive swing q1 (about the world x) of cable 1, held small by
+    # the controller, and a commanded force against it.
+    assert s.state()[0] > 1e-4

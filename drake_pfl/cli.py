@@ -18,6 +18,7 @@ DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 # The paper's scenarios that `reproduce` runs, in order.
 PAPER_SCENARIOS = (
     "planar_2dof", "case_a", "case_b", "non_equilibrium", "tracking", "wind_heavy_load", "case_a_estimated",
+    "uncertain",
 )
 
 
@@ -131,6 +132,18 @@ def cmd_play(args) -> int:
     return 0
 
 
+def cmd_kpis(args) -> int:
+    from drake_pfl.reproduce import run_table_ii
+
+    out = Path(args.out)
+    for path in args.scenarios:
+        load_scenario(path)  # bad input fails before any run
+    run_table_ii(out, args.scenarios)
+    print((out / "table_ii.md").read_text())
+    print(f"wrote {out / 'table_ii.md'} and {out / 'table_ii.csv'}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-pfl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -156,6 +169,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: at Stop)")
     p.add_argument("--realtime-rate", type=float, default=1.0, help="target real-time rate (default 1)")
     p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("kpis", help="the paper's Table II KPIs of scenarios (PFL-C)")
+    p.add_argument("scenarios", nargs="+", help="scenario YAML files, e.g. diagrams/case_a_estimated.yaml diagrams/uncertain.yaml")
+    p.add_argument("--out", default="results", help="output folder for table_ii.md and table_ii.csv")
+    p.set_defaults(func=cmd_kpis)
 
     p = sub.add_parser("reproduce", help="run the paper's scenarios and write a report")
     p.add_argument("--out", default="results", help="output folder (default results/)")

@@ -14,6 +14,14 @@ from drake_pfl.scenario import load_scenario
 
 # Paper, Table II (nominal row): response time of q4, q5 [s].
 PAPER_RESPONSE_TIME_Q4_Q5 = (8.33, 8.6)
+# Paper, Table II: response time q4 q5 [s], peak response q4 q5 [rad], SNR Fx Fy tau_z [dB],
+# by the scenario that reproduces each row.
+PAPER_TABLE_II = {
+    # The paper's nominal SNR (~240 dB) is that of a loop without sensor noise: case A on
+    # the true state (SNR infinite here).
+    "case_a": ("nominal", (8.33, 8.6), (0.005, -0.003), (242.1, 238.7, 210.9)),
+    "uncertain": ("uncertain", (8.27, 8.6), (0.036, 0.018), (29.6, 26.9, -4.8)),
+}
 # Paper, section IV-C: steady-state error under wind with the heavy load, q1 q2 q4 q5 [rad].
 PAPER_WIND_STEADY_STATE_ERROR = (0.016, -0.016, 0.009, -0.009)
 
@@ -125,6 +133,18 @@ def wind_claims(name, mechanism, results):
     ]
 
 
+def mismatch_claims(name, results):
+    """Paper Fig. 7: PFL-C stabilizes despite model mismatch (and sensor noise)."""
+    r = results["pfl_c"]
+    last = r.t >= r.t[-1] - 5.0
+    worst = np.abs(r.q[last]).max()
+    return [dict(
+        scenario=name, claim="PFL-C: stabilizes the uncertain plant (max |q| over the last 5 s)",
+        ours=f"{worst:.2e} rad" + (" (diverged)" if r.diverged else ""), paper="stabilizes (Fig. 7)",
+        match=bool(not r.diverged and worst < 0.02),
+    )]
+
+
 def tracking_claims(name, mechanism, results):
     """Paper Fig. 3 shows tracking without numbers: report the tracking error."""
     claims = []
@@ -154,6 +174,7 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
 
     start = time.perf_counter()
     claims, kpis = [], []
+    pfl_c_runs = {}
     steps = len(names) * (len(CONTROLLER_MODES) + 1)
     step = 0
 
@@ -187,10 +208,13 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
             kpis.append(dict(scenario=name, controller=mode, **{k: summary[k] for k in ("response_time_s", "peak_q", "max_abs_u", "diverged", "wall_time_s")}))
             progress(f"{name} [{mode}]: {summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s")
         plot_comparison(results, out / name / "comparison.png", title=f"{name}: PFL-S vs PFL-C")
+        pfl_c_runs[name] = results["pfl_c"]
         if tracking:
             claims += tracking_claims(name, mech, results)
         elif windy:
             claims += wind_claims(name, mech, results)
+        elif not nominal:
+            claims += mismatch_claims(name, results)
         else:
             claims += run_claims(name, mech, results, {m: lin.x_eq for m, lin in lins.items()})
         if name == "case_a":
@@ -205,6 +229,9 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
                 )
             )
 
+    table_scenarios = [n for n in names if n in PAPER_TABLE_II]
+    if table_scenarios:
+        run_table_ii(out, [scenario_dir / f"{n}.yaml" for n in table_scenarios], results=pfl_c_runs)
     write_json(out / "claims.json", {"claims": claims, "runs": kpis})
     seconds = time.perf_counter() - start
     write_text(out / "report.md", _report(claims, kpis, seconds))
@@ -268,6 +295,8 @@ def report_html(out: Path, names, claims, runs, seconds) -> str:
         sections.append(f"<section id='{name}'><h2>{escape(name)}</h2><p>{links}</p>{images}</section>")
     matched = sum(1 for c in claims if c["match"] is True)
     judged = sum(1 for c in claims if c["match"] is not None)
+    table = out / "table_ii.md"
+    table_html = f"<h2>Table II</h2><pre>{escape(table.read_text())}</pre>" if table.exists() else ""
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>drake-pfl: the paper's results reproduced</title>
 <style>
@@ -285,6 +314,79 @@ th {{ background: #eee; }} .match {{ background: #d7f5d7; }} .differ {{ backgrou
 <table><tr><th>scenario</th><th>controller</th><th>response time [s]</th><th>max |u|</th><th>diverged</th><th>wall [s]</th></tr>
 {run_rows}
 </table>
+{table_html}
 {"".join(sections)}
 </body></html>
 """
+
+
+def table_ii_row(name, result, clean):
+    """Table II's KPIs of a PFL-C run and, for the SNR, its noise-free twin."""
+    from drake_pfl.kpis import peak_response, response_time, snr_db
+
+    rt = response_time(result.t, result.q)[[3, 4]]
+    pk = peak_response(result.t, result.q)[[3, 4]]
+    snr = snr_db(result.u, clean.u)
+    return dict(scenario=name, response_time=rt.tolist(), peak=pk.tolist(), snr=snr.tolist(), paper=PAPER_TABLE_II.get(name))
+
+
+def table_ii(rows) -> tuple[str, str]:
+    """Table II's layout (Markdown, CSV) with the paper's numbers beside ours."""
+    def num(x):
+        if x is None or np.isnan(x):
+            return "–"
+        return "inf" if np.isinf(x) else f"{x:.3g}"
+
+    md = [
+        "| case | response time q4 [s] | q5 | peak response q4 [rad] | q5 | SNR F_x [dB] | F_y | tau_z |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    csv = ["case,source,response_time_q4_s,response_time_q5_s,peak_q4_rad,peak_q5_rad,snr_fx_db,snr_fy_db,snr_tz_db"]
+    for r in rows:
+        ours = r["response_time"] + r["peak"] + r["snr"]
+        md.append(f"| {r['scenario']} (ours) | " + " | ".join(num(x) for x in ours) + " |")
+        csv.append(f"{r['scenario']},ours," + ",".join("" if x is None or np.isnan(x) else f"{x:.6g}" for x in ours))
+        if r["paper"] is not None:
+            label, rt, pk, snr = r["paper"]
+            paper = list(rt) + list(pk) + list(snr)
+            md.append(f"| {label} (paper) | " + " | ".join(f"{x:g}" for x in paper) + " |")
+            csv.append(f"{label},paper," + ",".join(f"{x:g}" for x in paper))
+    note = (
+        "\nSNR = 10 log10(sum u_clean^2 / sum (u - u_clean)^2) per wrench component, u_clean the "
+        "same run with sensors.noise: none. Peak response: the first overshoot of q4, q5 "
+        "(between their first and second crossings of the final value).\n"
+    )
+    return "\n".join(md) + "\n" + note, "\n".join(csv) + "\n"
+
+
+def noise_free_twin(scenario):
+    """The same scenario without sensor noise, its estimator tuned as before (it keeps
+    the noisy run's measurement covariance)."""
+    from drake_pfl.sensors import measurement_channels
+
+    estimator = scenario.estimator
+    if estimator.measurement_covariance is None:
+        variances = np.repeat([max(ch.noise.white_std, 1e-6) ** 2 for ch in measurement_channels(scenario.sensors)], 3)
+        estimator = dataclasses.replace(estimator, measurement_covariance=np.diag(variances).tolist())
+    return dataclasses.replace(
+        scenario, sensors=dataclasses.replace(scenario.sensors, noise="none"), estimator=estimator
+    )
+
+
+def run_table_ii(out: Path, scenario_paths, *, results=None) -> list[dict]:
+    """Table II for the given scenario files (PFL-C), into out/table_ii.md and .csv."""
+    from drake_pfl.simulate import simulate
+
+    rows = []
+    for path in scenario_paths:
+        path = Path(path)
+        scenario = load_scenario(path, controller="pfl_c")
+        result = (results or {}).get(path.stem) or simulate(scenario=scenario)
+        quiet = noise_free_twin(scenario)
+        clean = simulate(scenario=quiet)
+        rows.append(table_ii_row(path.stem, result, clean))
+        print(f"Table II: {path.stem} done", flush=True)
+    md, csv = table_ii(rows)
+    write_text(out / "table_ii.md", md)
+    write_text(out / "table_ii.csv", csv)
+    return rows

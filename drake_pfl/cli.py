@@ -18,7 +18,7 @@ DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 # The paper's scenarios that `reproduce` runs, in order.
 PAPER_SCENARIOS = (
     "planar_2dof", "case_a", "case_b", "non_equilibrium", "tracking", "wind_heavy_load", "case_a_estimated",
-    "uncertain",
+    "uncertain", "experiment_known_load", "experiment_unknown_load",
 )
 
 

@@ -133,6 +133,23 @@ def wind_claims(name, mechanism, results):
     ]
 
 
+def experiment_claims(name, mechanism, results):
+    """Paper section V (Fig. 8): the experiment's gains without gravity and Coriolis
+    compensation bring everything to rest in about 10 s, q3 the slowest."""
+    r = results["pfl_c"]
+    last = r.t >= r.t[-1] - 5.0
+    worst = np.abs(r.q[last]).max()
+    rt = r.summary()["response_time_s"]
+    return [
+        dict(scenario=name, claim="PFL-C without compensation, experiment gains: converges (max |q| over the last 5 s)",
+             ours=f"{worst:.2e} rad" + (" (diverged)" if r.diverged else ""), paper="converges (Fig. 8)",
+             match=bool(not r.diverged and worst < 5e-3)),
+        dict(scenario=name, claim="PFL-C: response time (1 % band) per joint",
+             ours=", ".join(f"{j} " + ("–" if x is None else f"{x:.1f} s") for j, x in zip(mechanism.joints, rt)),
+             paper="about 10 s, q3 slowest", match=None),
+    ]
+
+
 def mismatch_claims(name, results):
     """Paper Fig. 7: PFL-C stabilizes despite model mismatch (and sensor noise)."""
     r = results["pfl_c"]
@@ -213,6 +230,8 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
             claims += tracking_claims(name, mech, results)
         elif windy:
             claims += wind_claims(name, mech, results)
+        elif not base.controller.compensation:
+            claims += experiment_claims(name, mech, results)
         elif not nominal:
             claims += mismatch_claims(name, results)
         else:

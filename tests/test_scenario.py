@@ -6,7 +6,16 @@ import pytest
 
 from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
 
-SHIPPED = ["case_a", "case_b", "non_equilibrium", "planar_2dof"]
+from conftest import DIAGRAMS
+
+SHIPPED = sorted(p.stem for p in DIAGRAMS.glob("*.yaml"))
+
+
+def test_every_paper_scenario_of_reproduce_is_shipped():
+    from drake_pfl.cli import PAPER_SCENARIOS
+
+    assert set(PAPER_SCENARIOS) <= set(SHIPPED)
+    assert len(SHIPPED) >= 12
 
 
 @pytest.mark.parametrize("name", SHIPPED)

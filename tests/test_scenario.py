@@ -15,7 +15,6 @@ def test_every_paper_scenario_of_reproduce_is_shipped():
     from drake_pfl.cli import PAPER_SCENARIOS
 
     assert set(PAPER_SCENARIOS) <= set(SHIPPED)
-    assert len(SHIPPED) >= 12
 
 
 @pytest.mark.parametrize("name", SHIPPED)

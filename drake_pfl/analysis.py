@@ -162,3 +162,39 @@ def linearize(scenario: Scenario) -> LinearizationResult:
         eigenvalues=_sorted(np.linalg.eigvals(A_d)),
         period=period,
     )
+
+
+def stability_margin_sweep(scenario: Scenario, *, parameter: str, factors, tol=1e-6):
+    """Max Re of the closed-loop poles as the simulated plant's `parameter` ("load_mass"
+    or "platform_inertia") is scaled by each of `factors` while the controller keeps the
+    nominal model; linearized at the closed loop's equilibrium (q = 0). Returns the max
+    real parts and the largest factor up to which every factor tried is stable
+    (max Re <= tol; PFL-S sits on the imaginary axis, so for it this is "not unstable")."""
+    from drake_pfl.model import make_plant
+
+    plant = make_plant(scenario.mechanism)
+    if parameter == "load_mass":
+        nominal = plant.GetBodyByName("load").default_mass()
+    elif parameter == "platform_inertia":
+        body = plant.GetBodyByName("platform")
+        nominal = np.diag(body.default_rotational_inertia().CopyToFullMatrix3())
+    else:
+        raise ValueError(f"parameter is {parameter!r}; allowed values: load_mass, platform_inertia")
+    max_real = []
+    for factor in factors:
+        value = nominal * factor
+        plant_params = dataclasses.replace(
+            scenario.plant, **({"load_mass": float(value)} if parameter == "load_mass" else {"platform_inertia": list(value)})
+        )
+        s = dataclasses.replace(scenario, plant=plant_params, reference=dataclasses.replace(scenario.reference, q=None, v=None))
+        diagram, context = _continuous_closed_loop(s, np.zeros(2 * s.num_joints))
+        A = Linearize(diagram, context, **_NO_PORTS).A()
+        max_real.append(float(np.linalg.eigvals(A).real.max()))
+    max_real = np.array(max_real)
+    stable = max_real <= tol
+    largest = None
+    for factor, ok in zip(factors, stable):
+        if not ok:
+            break
+        largest = float(factor)
+    return max_real, largest

@@ -166,3 +166,21 @@ def _shade_wind(result, axes):
 def _title(result):
     s = result.scenario
     return f"{s.model}, {CONTROLLER_LABELS[s.controller.mode]}"
+
+
+def plot_stability_margins(factors, sweeps, path, *, title="Stability under model mismatch (linearized)"):
+    """Max Re of the closed-loop poles against the simulated plant's parameter scale;
+    `sweeps` maps (parameter, mode) -> max Re per factor."""
+    parameters = sorted({p for p, _ in sweeps})
+    fig, axes = plt.subplots(1, len(parameters), figsize=(5 * len(parameters), 3.8), sharey=True)
+    for ax, parameter in zip(np.atleast_1d(axes), parameters):
+        for (p, mode), max_real in sweeps.items():
+            if p == parameter:
+                ax.semilogx(factors, max_real, "o-", color=CONTROLLER_COLORS[mode], label=CONTROLLER_LABELS[mode])
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel(f"simulated {parameter.replace('_', ' ')} / nominal")
+        ax.set_ylabel("max Re(s) [1/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower left")
+    np.atleast_1d(axes)[0].set_title(title)
+    return _save(fig, path)

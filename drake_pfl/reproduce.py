@@ -133,6 +133,32 @@ def wind_claims(name, mechanism, results):
     ]
 
 
+MARGIN_FACTORS = np.geomspace(0.01, 1000.0, 11)
+
+
+def margin_claims(out: Path, scenario):
+    """Linearized stability as load mass and platform inertia of the simulated plant are
+    scaled (the controller keeps the nominal model); margins.png."""
+    from drake_pfl.analysis import stability_margin_sweep
+    from drake_pfl.plotting import plot_stability_margins
+
+    sweeps, largest = {}, {}
+    for parameter in ("load_mass", "platform_inertia"):
+        for mode in CONTROLLER_MODES:
+            s = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, mode=mode))
+            sweeps[parameter, mode], largest[parameter, mode] = stability_margin_sweep(
+                s, parameter=parameter, factors=MARGIN_FACTORS, tol=1e-5
+            )
+    plot_stability_margins(MARGIN_FACTORS, sweeps, out / "margins.png")
+    fmt = lambda p: "stable over the whole sweep" if largest[p, "pfl_c"] == MARGIN_FACTORS[-1] else f"stable up to x{largest[p, 'pfl_c']}"
+    return [
+        dict(scenario="case_a", claim=f"PFL-C under {p.replace('_', ' ')} mismatch x{MARGIN_FACTORS[0]:g} to x{MARGIN_FACTORS[-1]:g} (linearized; margins.png)",
+             ours=f"{fmt(p)}; max Re from {sweeps[p, 'pfl_c'].min():.3f} to {sweeps[p, 'pfl_c'].max():.3f} 1/s",
+             paper="robust to Table I's mismatch", match=None)
+        for p in ("load_mass", "platform_inertia")
+    ]
+
+
 def experiment_claims(name, mechanism, results):
     """Paper section V (Fig. 8): the experiment's gains without gravity and Coriolis
     compensation bring everything to rest in about 10 s, q3 the slowest."""
@@ -248,6 +274,8 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
                 )
             )
 
+    if "case_a" in names:
+        claims += margin_claims(out, load_scenario(scenario_dir / "case_a.yaml"))
     table_scenarios = [n for n in names if n in PAPER_TABLE_II]
     if table_scenarios:
         run_table_ii(out, [scenario_dir / f"{n}.yaml" for n in table_scenarios], results=pfl_c_runs)

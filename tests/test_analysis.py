@@ -177,3 +177,17 @@ def test_linearize_uses_the_controller_as_built_not_later_edits():
     context = create_scenario_context(diagram, s, np.zeros(4))
     A = Linearize(diagram, context, **NO_PORTS).A()
     assert np.linalg.eigvals(A).real.max() < -0.5  # still PFL-C
+
+
+def test_stability_margin_sweep():
+    from drake_pfl.analysis import stability_margin_sweep
+
+    factors = [0.5, 1.0, 20.0]
+    max_real, largest = stability_margin_sweep(scenario(mode="pfl_c"), parameter="load_mass", factors=factors)
+    assert (max_real < -0.3).all() and largest == 20.0
+    # at factor 1 it is the nominal loop's slowest pole
+    assert max_real[1] == pytest.approx(linearize(scenario(mode="pfl_c")).poles.real.max(), abs=1e-9)
+    max_real, _ = stability_margin_sweep(scenario(mode="pfl_s"), parameter="platform_inertia", factors=factors)
+    assert np.abs(max_real).max() < 1e-5  # on the imaginary axis whatever the inertia
+    with pytest.raises(ValueError, match="allowed values: load_mass, platform_inertia"):
+        stability_margin_sweep(scenario(), parameter="cable_length", factors=factors)

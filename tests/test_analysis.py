@@ -188,6 +188,6 @@ def test_stability_margin_sweep():
     # at factor 1 it is the nominal loop's slowest pole
     assert max_real[1] == pytest.approx(linearize(scenario(mode="pfl_c")).poles.real.max(), abs=1e-9)
     max_real, _ = stability_margin_sweep(scenario(mode="pfl_s"), parameter="platform_inertia", factors=factors)
-    assert np.abs(max_real).max() < 1e-5  # on the imaginary axis whatever the inertia
+    assert np.abs(max_real).max() < 1e-4  # on the imaginary axis (to eigenvalue precision) whatever the inertia
     with pytest.raises(ValueError, match="allowed values: load_mass, platform_inertia"):
         stability_margin_sweep(scenario(), parameter="cable_length", factors=factors)

@@ -144,6 +144,18 @@ def cmd_kpis(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from drake_pfl.campaign import run_campaign
+
+    if args.workers < 1:
+        raise CliError(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("results") / "campaigns" / Path(args.campaign).stem
+    rows = run_campaign(args.campaign, out, workers=args.workers, scheduler=args.scheduler)
+    ok = sum(r["success"] for r in rows)
+    print(f"{ok} of {len(rows)} runs succeeded; {out / 'summary.md'}, {out / 'histograms.png'}, worst cases in {out / 'worst'}/")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-pfl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -174,6 +186,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("scenarios", nargs="+", help="scenario YAML files, e.g. diagrams/case_a_estimated.yaml diagrams/uncertain.yaml")
     p.add_argument("--out", default="results", help="output folder for table_ii.md and table_ii.csv")
     p.set_defaults(func=cmd_kpis)
+
+    p = sub.add_parser("campaign", help="a Monte Carlo robustness campaign, local or on Dask")
+    p.add_argument("campaign", help="campaign YAML file (see diagrams/campaign_mismatch.yaml)")
+    p.add_argument("--out", help="output folder (default results/campaigns/NAME); re-running resumes")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--scheduler", help="a Dask scheduler address (tcp://host:port) to run on instead")
+    p.set_defaults(func=cmd_campaign)
 
     p = sub.add_parser("reproduce", help="run the paper's scenarios and write a report")
     p.add_argument("--out", default="results", help="output folder (default results/)")

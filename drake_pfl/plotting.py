@@ -184,3 +184,21 @@ def plot_stability_margins(factors, sweeps, path, *, title="Stability under mode
         ax.legend(loc="lower left")
     np.atleast_1d(axes)[0].set_title(title)
     return _save(fig, path)
+
+
+def plot_campaign_histograms(rows, path):
+    """Histograms of a campaign's figures, successes and failures stacked."""
+    keys = [("final_abs_q", "max |q| over the last second [rad]"), ("max_abs_u", "max |u| [N or N m]"),
+            ("response_time_q4_s", "response time q4 [s]"), ("response_time_q5_s", "response time q5 [s]")]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.2))
+    for ax, (key, label) in zip(axes, keys):
+        groups = [[r[key] for r in rows if r[key] is not None and r["success"] == ok] for ok in (True, False)]
+        if any(groups):
+            ax.hist(groups, bins=15, stacked=True, color=["tab:green", "tab:red"], label=["success", "failure"])
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right")
+    n, ok = len(rows), sum(r["success"] for r in rows)
+    axes[0].set_title(f"{ok} of {n} runs succeeded")
+    return _save(fig, path)

@@ -8,7 +8,14 @@ from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
 
 from conftest import DIAGRAMS
 
-SHIPPED = sorted(p.stem for p in DIAGRAMS.glob("*.yaml"))
+SHIPPED = sorted(p.stem for p in DIAGRAMS.glob("*.yaml") if not p.stem.startswith("campaign_"))
+
+
+def test_shipped_campaign_loads():
+    from drake_pfl.campaign import load_campaign
+
+    config, base = load_campaign(DIAGRAMS / "campaign_mismatch.yaml")
+    assert config.runs == 40 and base.duration == 20.0
 
 
 def test_every_paper_scenario_of_reproduce_is_shipped():

@@ -207,7 +207,8 @@ def run_campaign(path, out, *, workers=2, scheduler=None, limit=None, progress=p
         _append(results_csv, row)
         done += 1
         status = "ok" if row["success"] else f"FAILED ({row.get('reason', '')[:80]})"
-        progress(f"[{done}/{total}] run {row['run']}: {status} ({time.perf_counter() - start:.1f} s)")
+        bar = "#" * round(30 * done / total)
+        progress(f"[{bar:<30}] {done}/{total} run {row['run']}: {status} ({time.perf_counter() - start:.1f} s)")
 
     if scheduler is not None:
         from dask.distributed import Client, as_completed

@@ -224,7 +224,8 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
     def progress(text):
         nonlocal step
         step += 1
-        print(f"[{step}/{steps}] {text} ({time.perf_counter() - start:.1f} s)", flush=True)
+        bar = "#" * round(30 * step / steps)
+        print(f"[{bar:<30}] {step}/{steps} {text} ({time.perf_counter() - start:.1f} s)", flush=True)
 
     for name in names:
         base = load_scenario(scenario_dir / f"{name}.yaml")

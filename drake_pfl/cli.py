@@ -2,7 +2,6 @@
 cable-suspended multirotor platform with an attached load."""
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -12,7 +11,7 @@ import numpy as np
 from drake_pfl.analysis import AnalysisError
 from drake_pfl.io import save_npz, write_json, write_text
 from drake_pfl.pfl_controller import CONTROLLER_MODES, ControllerError
-from drake_pfl.scenario import Scenario, ScenarioError, load_scenario
+from drake_pfl.scenario import ScenarioError, load_scenario
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 # The paper's scenarios that `reproduce` runs, in order.
@@ -99,17 +98,11 @@ def cmd_linearize(args) -> int:
         from drake_pfl.plotting import plot_poles
 
         results = [
-            result if mode == result.controller else linearize(_with_mode(scenario, mode))
+            result if mode == result.controller else linearize(scenario.with_controller_mode(mode))
             for mode in CONTROLLER_MODES
         ]
         plot_poles(results, Path(args.plot), title=f"Closed-loop poles, {Path(args.scenario).stem}")
     return 0
-
-
-def _with_mode(scenario: Scenario, mode: str) -> Scenario:
-    return dataclasses.replace(
-        scenario, controller=dataclasses.replace(scenario.controller, mode=mode)
-    )
 
 
 def cmd_reproduce(args) -> int:

@@ -109,7 +109,7 @@ def wind_claims(name, mechanism, results):
     and the recovery afterwards; PFL-C."""
     r = results["pfl_c"]
     windows = r.scenario.wind.windows
-    start, end = windows[0].start, windows[0].end
+    end = windows[0].end
     during = (r.t > end - 3.0) & (r.t < end)  # the last 3 s of the window: steady state
     q = r.q[during].mean(axis=0)[[0, 1, 3, 4]]
     u = r.u[during].mean(axis=0)
@@ -145,7 +145,7 @@ def margin_claims(out: Path, scenario):
     sweeps, largest = {}, {}
     for parameter in ("load_mass", "platform_inertia"):
         for mode in CONTROLLER_MODES:
-            s = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, mode=mode))
+            s = scenario.with_controller_mode(mode)
             sweeps[parameter, mode], largest[parameter, mode] = stability_margin_sweep(
                 s, parameter=parameter, factors=MARGIN_FACTORS, tol=1e-5
             )
@@ -231,7 +231,7 @@ def reproduce(out: Path, scenario_dir: Path, names, *, meshcat=None) -> list[dic
         base = load_scenario(scenario_dir / f"{name}.yaml")
         mech = base.mechanism
         scenarios = {
-            mode: dataclasses.replace(base, controller=dataclasses.replace(base.controller, mode=mode))
+            mode: base.with_controller_mode(mode)
             for mode in CONTROLLER_MODES
         }
         lins = {mode: linearize(s) for mode, s in scenarios.items()}

@@ -87,6 +87,10 @@ class Scenario:
     def mechanism(self):
         return get_mechanism(self.model)
 
+    def with_controller_mode(self, mode: str) -> "Scenario":
+        """A copy of this scenario with controller.mode = mode."""
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller, mode=mode))
+
     def q0(self) -> np.ndarray:
         return _or_zeros(self.initial_state.q, self.num_joints)
 

@@ -156,8 +156,8 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     state, reference = log(STATE_LOGGER), log(REFERENCE_LOGGER)
     n = plant.num_positions()
     u = held(WRENCH_LOGGER, diagram.GetSubsystemByName("wrench_zoh").get_output_port())
-    estimated = scenario.feedback != "true_state"  # an estimator ran
-    if estimated:
+    has_estimator = scenario.feedback != "true_state"
+    if has_estimator:
         estimator = diagram.GetSubsystemByName(ESTIMATOR)
         x_hat = held(ESTIMATE_LOGGER, estimator.get_estimate_output_port())
         covariance_log = log(COVARIANCE_LOGGER)
@@ -167,7 +167,7 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
     # A run stopped early may lack the last samples of some logs (or every sample, if it
     # failed at the start: then the state it stopped in is the one sample, with no
     # wrench, NaN).
-    m = min(len(state.sample_times()), len(u), reference.data().shape[1], len(x_hat) if estimated else len(u))
+    m = min(len(state.sample_times()), len(u), reference.data().shape[1], len(x_hat) if has_estimator else len(u))
     t, x = state.sample_times()[:m], state.data().T[:m]
     u, x_ref = u[:m], reference.data().T[:m]
     if m == 0:
@@ -175,10 +175,10 @@ def simulate(*, scenario: Scenario, meshcat=None, t_final: float | None = None) 
         x = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(context))[None, :]
         u = np.full((1, scenario.mechanism.num_outputs), np.nan)
         x_ref = scenario.x_ref()[None, :]
-        if estimated:
+        if has_estimator:
             x_hat = np.full((1, 2 * n), np.nan)
     estimation = (
-        Estimation(x_hat=x_hat[: len(t)], P_t=P_t, P=P, skipped_samples=skipped) if estimated else None
+        Estimation(x_hat=x_hat[: len(t)], P_t=P_t, P=P, skipped_samples=skipped) if has_estimator else None
     )
     return SimulationResult(
         scenario=scenario,

@@ -29,7 +29,7 @@ controller acts on the reading of the same instant; the discrete update stores i
 import dataclasses
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from drake_pfl.sensors import SensorsConfig, add_imus, measurement_channels

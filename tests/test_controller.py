@@ -302,6 +302,61 @@ def test_lean_path_rejects_non_finite_reference():
         controller.CalcWrench(np.zeros(10), x_ref)
 
 
+@pytest.mark.parametrize("mechanism", sorted(MECHANISM_STATES))
+def test_lean_output_jacobian_equals_the_plants(mechanism):
+    """The closed form of J_y the lean path fitted (L1 cos q2, L1, sin q2 and 1 for the full
+    model, by hand) against the plant's Jacobian at random configurations, the whole circle."""
+    mech = get_mechanism(mechanism)
+    controller = PflController(mechanism, PflControllerParams())
+    plant = make_plant(mech)
+    context = plant.CreateDefaultContext()
+    n, ny = plant.num_positions(), mech.num_outputs
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        x = np.concatenate((rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)))
+        plant.SetPositionsAndVelocities(context, x)
+        expected = calc_wrench_jacobian(plant, context, mech)[:, :ny]
+        J_y = np.reshape(controller.output_jacobian(x), (ny, ny))
+        assert np.abs(J_y - expected).max() < 1e-14
+        if mechanism == "suspended_platform":
+            c2, s2 = np.cos(x[1]), np.sin(x[1])
+            np.testing.assert_allclose(J_y, [[L1 * c2, 0, 0], [0, L1, 0], [s2, 0, 1]], rtol=0, atol=1e-15)
+        else:
+            np.testing.assert_allclose(J_y, [[L1]], rtol=0, atol=1e-15)
+
+
+def test_lean_path_refuses_and_acts_at_the_threshold_like_the_expression_path():
+    """The condition number of Lambda_y^-1 is first bounded (|S^-1| |J_y| |J_y^-1| |S|), the
+    exact figure computed only above the threshold: thresholds just below and above the exact
+    figure (numpy, from the plant) give the expression path's decisions."""
+    from pydrake.autodiffutils import ExtractValue
+
+    mech = get_mechanism("suspended_platform")
+    plant = make_plant(mech)
+    context = plant.CreateDefaultContext()
+    x_ref = np.zeros(10)
+    for x in (
+        np.array([0.3, 1.2, 0.2, -0.4, 0.5, 0.1, -0.2, 0.3, 0.0, 0.1]),
+        np.array([-0.2, 0.1, 2.0, 0.3, -0.1, 0.0, 0.4, -1.0, 0.2, 0.0]),
+    ):
+        plant.SetPositionsAndVelocities(context, x)
+        A = (np.linalg.inv(plant.CalcMassMatrix(context)) @ calc_wrench_jacobian(plant, context, mech).T)[:3]
+        exact = np.abs(A).sum(axis=0).max() * np.abs(np.linalg.inv(A)).sum(axis=0).max()
+        assert exact > 10.0
+        for factor in (1 - 1e-9, 1 + 1e-9):
+            params = PflControllerParams(max_condition_number=exact * factor)
+            controller, ad = PflController(mech.name, params), PflController(mech.name, params).ToAutoDiffXd()
+            if factor < 1:
+                with pytest.raises(IllConditionedError, match=r"Lambda_y\^-1 .*condition number"):
+                    controller.CalcWrench(x, x_ref)
+                with pytest.raises(IllConditionedError, match=r"Lambda_y\^-1 .*condition number"):
+                    ad.CalcWrench(x.astype(object), x_ref.astype(object))
+            else:
+                u = controller.CalcWrench(x, x_ref)
+                expected = ExtractValue(ad.CalcWrench(x.astype(object), x_ref.astype(object))).ravel()
+                assert np.abs(u - expected).max() < 1e-12 * np.abs(expected).max()
+
+
 # The built-in hold.
 def build_held_loop(scenario, *, own_hold: bool):
     """plant + actuation + controller(period), or the same with the controller unheld

@@ -139,37 +139,6 @@ def _ill_conditioned(name, hint, cond, max_cond, q) -> IllConditionedError:
 
 # Small matrices of the lean path as flat row-major tuples of Python floats: for 2 x 2
 # and 3 x 3 blocks, unrolled float arithmetic is several times cheaper than numpy calls.
-def _inv2(A):
-    """A^-1 of a 2 x 2 matrix by its adjugate; None if det(A) = 0."""
-    a, b, c, d = A
-    det = a * d - b * c
-    if det == 0.0:
-        return None
-    r = 1.0 / det
-    return (d * r, -b * r, -c * r, a * r)
-
-
-def _inv3(A):
-    """A^-1 of a 3 x 3 matrix by its adjugate; None if det(A) = 0."""
-    a, b, c, d, e, f, g, h, i = A
-    c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * c00 + b * c01 + c * c02
-    if det == 0.0:
-        return None
-    r = 1.0 / det
-    return (
-        c00 * r,
-        (c * h - b * i) * r,
-        (b * f - c * e) * r,
-        c01 * r,
-        (a * i - c * g) * r,
-        (c * d - a * f) * r,
-        c02 * r,
-        (b * g - a * h) * r,
-        (a * e - b * d) * r,
-    )
-
-
 def _mul3(A, B):
     """A B of two 3 x 3 matrices."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
@@ -187,16 +156,54 @@ def _mul3(A, B):
     )
 
 
-def _norm1_2(A):
-    """||A||_1 = max_j sum_i |A_ij| of a 2 x 2 matrix."""
-    a, b, c, d = A
-    return max(abs(a) + abs(c), abs(b) + abs(d))
-
-
 def _norm1_3(A):
     """||A||_1 = max_j sum_i |A_ij| of a 3 x 3 matrix."""
     a, b, c, d, e, f, g, h, i = A
     return max(abs(a) + abs(d) + abs(g), abs(b) + abs(e) + abs(h), abs(c) + abs(f) + abs(i))
+
+
+def _fit_output_jacobian(plant, wrench_jacobian, mechanism, num_outputs, samples=8, tol=1e-12):
+    """J_y(q) = A + B cos(q_j) + C sin(q_j) for one joint j of `mechanism` (by name), or a
+    constant A, fitted at q_j = 0, +-pi/2 (the other joints at 0) and verified against the
+    plant's Jacobian at `samples` random configurations to `tol` relative. Returns
+    (position of q_j or None, A row-major, ((k, B_k, C_k) for the entries that vary)), or None
+    when no such form reproduces the plant (then the lean path asks the plant)."""
+    context = plant.CreateDefaultContext()
+    ny = num_outputs
+
+    def J_y(q):
+        plant.SetPositions(context, q)
+        return wrench_jacobian(context)[:, :ny].ravel()
+
+    n = plant.num_positions()
+    zero = J_y(np.zeros(n))
+    scale = max(1.0, np.abs(zero).max())
+
+    def snapped(a):  # round-off of the fit (e.g. cos(pi/2) = 6e-17) to exact zeros
+        return np.where(np.abs(a) <= 1e-15 * scale, 0.0, a)
+
+    candidates = [(None, zero, np.zeros_like(zero), np.zeros_like(zero))]
+    for name in mechanism.joints:
+        position = plant.GetJointByName(name).position_start()
+        q = np.zeros(n)
+        q[position] = 0.5 * np.pi
+        J_plus = J_y(q)
+        q[position] = -0.5 * np.pi
+        J_minus = J_y(q)
+        A = snapped(0.5 * (J_plus + J_minus))
+        candidates.append((position, A, snapped(zero - A), snapped(0.5 * (J_plus - J_minus))))
+    rng = np.random.default_rng(0)
+    configurations = [rng.uniform(-np.pi, np.pi, n) for _ in range(samples)]
+    references = [J_y(q) for q in configurations]
+    for position, A, B, C in candidates:
+        if all(
+            np.abs(A + (0.0 if position is None else B * np.cos(q[position]) + C * np.sin(q[position])) - J).max()
+            <= tol * max(1.0, np.abs(J).max())
+            for q, J in zip(configurations, references)
+        ):
+            varying = tuple((k, float(B[k]), float(C[k])) for k in range(A.size) if B[k] != 0.0 or C[k] != 0.0)
+            return (position if varying else None), tuple(A.tolist()), varying
+    return None
 
 
 def _passive_columns_vanish(plant, wrench_jacobian, num_outputs, samples=5) -> bool:
@@ -394,13 +401,14 @@ def PflController_(T):
 
         def _setup_lean_path(self, gains):
             plant = self._plant
+            ny, n = self._ny, self._n
             self._platform_frame = plant.GetBodyByName(PLATFORM_BODY).body_frame()
             self._wrench_frame = plant.GetFrameByName(WRENCH_FRAME)
             self._world_frame = plant.world_frame()
             self._p_PoPo_P = np.zeros(3)
             self._jacobian_rows = list(self._mechanism.jacobian_rows)
-            self._gains_y = list(zip(gains["Kpy"].tolist(), gains["Kdy"].tolist()))
-            self._gains_c = list(zip(gains["Kpc"].tolist(), gains["Kdc"].tolist()))
+            # The gains as one tuple of Python floats: Kpy, Kdy, Kpc, Kdc.
+            self._gain_floats = tuple(float(k) for name in ("Kpy", "Kdy", "Kpc", "Kdc") for k in gains[name].tolist())
             self._wrap_list = self._wrap.tolist()
             # h = C qdot - tau_g in one inverse-dynamics pass (vdot = 0, the applied forces
             # being the force elements' = gravity's), valid while gravity is the plant's only
@@ -410,12 +418,44 @@ def PflController_(T):
             self._h_by_inverse_dynamics = plant.num_force_elements() == 1 and not any(
                 np.any(plant.get_joint(i).default_damping_vector()) for i in plant.GetJointIndices()
             )
-            self._lean_kernel = {(3, 2): self._lean_3_2, (1, 1): self._lean_1_1}[(self._ny, self._nc)]
+            self._zeros_n = [0.0] * n
+            # J_y in closed form, A + B cos(q_j) + C sin(q_j) for one joint j (or constant),
+            # when that form reproduces the plant's Jacobian (checked here); else the plant's.
+            self._jacobian_fit = _fit_output_jacobian(plant, self._wrench_jacobian, self._mechanism, ny)
+            self._lean_kernel = {(3, 2): self._lean_3_2, (1, 1): self._lean_1_1}[(ny, self._nc)]
+
+        def output_jacobian(self, x) -> list[float]:
+            """J_y (n_y x n_y, row-major Python floats) at the state x, as the lean path uses
+            it: the closed form `_fit_output_jacobian` found, or the plant's (float only)."""
+            self._plant.SetPositionsAndVelocities(self._plant_context, np.asarray(x, dtype=float))
+            return self._output_jacobian(np.asarray(x, dtype=float))
+
+        def _output_jacobian(self, x):
+            fit = self._jacobian_fit
+            if fit is not None:
+                position, A, varying = fit
+                if position is None:
+                    return list(A)
+                q = x.item(position)
+                c, s = math.cos(q), math.sin(q)
+                J = list(A)
+                for k, b, d in varying:
+                    J[k] += b * c + d * s
+                return J
+            ny = self._ny
+            J = self._plant.CalcJacobianSpatialVelocity(
+                self._plant_context,
+                JacobianWrtVariable.kV,
+                self._platform_frame,
+                self._p_PoPo_P,
+                self._world_frame,
+                self._wrench_frame,
+            ).tolist()
+            return [value for r in self._jacobian_rows for value in J[r][:ny]]
 
         def _calc_wrench_lean(self, x, x_ref, a_W=None):
             """The same law by block elimination in Python floats (module docstring);
             T is float and J_u = [J_y 0] only."""
-            n, ny = self._n, self._ny
             plant, context = self._plant, self._plant_context
             e = (x - x_ref).tolist()  # (y~, q_c~, ydot~, qdot_c~)
             if not math.isfinite(sum(e)) and not all(map(math.isfinite, e)):
@@ -424,15 +464,7 @@ def PflController_(T):
                 e[i] -= _TWO_PI * round(e[i] / _TWO_PI)
             plant.SetPositionsAndVelocities(context, x)
             M = plant.CalcMassMatrix(context).tolist()
-            J = plant.CalcJacobianSpatialVelocity(
-                context,
-                JacobianWrtVariable.kV,
-                self._platform_frame,
-                self._p_PoPo_P,
-                self._world_frame,
-                self._wrench_frame,
-            ).tolist()
-            J_y = [J[r][:ny] for r in self._jacobian_rows]
+            J_y = self._output_jacobian(x)
             if self._compensation:
                 # h = C(q, qdot) qdot + g(q); Drake's gravity generalized force is -g.
                 if self._h_by_inverse_dynamics:
@@ -443,23 +475,26 @@ def PflController_(T):
                 if a_W is not None:  # gravity g - a_W (docs/crane.md)
                     h = [hi - ti for hi, ti in zip(h, self._base_acceleration_term(a_W).tolist())]
             else:  # the experiments' law: mu and rho dropped
-                h = [0.0] * n
-            # -K_dy ydot~ - K_py y~ and -K_dc qdot_c~ - K_pc q_c~
-            pd_y = [-(kp * e[i] + kd * e[n + i]) for i, (kp, kd) in enumerate(self._gains_y)]
-            pd_c = [-(kp * e[ny + i] + kd * e[n + ny + i]) for i, (kp, kd) in enumerate(self._gains_c)]
-            u = self._lean_kernel(M, J_y, h, pd_y, pd_c, x)
+                h = self._zeros_n
+            u = self._lean_kernel(M, J_y, h, e, x)
             if not math.isfinite(sum(u)) and not all(map(math.isfinite, u)):
                 raise self._non_finite_wrench(np.array(u), x, x_ref)
             return np.array(u)
 
-        def _lean_3_2(self, M, J_y, h, pd_y, pd_c, x):
-            """u for n_y = 3 outputs and n_c = 2 passive joints. With P = M_cc^-1 M_cy
-            and S = M_yy - M_yc P:
+        def _lean_3_2(self, M, J_y, h, e, x):
+            """u for n_y = 3 outputs and n_c = 2 passive joints, from M (rows), J_y (row-major),
+            h = C qdot + g and the state error e. With P = M_cc^-1 M_cy and S = M_yy - M_yc P:
                 Lambda_y^-1 = S^-1 J_y^T,  Lambda_y = J_y^-T S,  lambda_c G = -P [I 0]^T,
                 v_a = (lambda_c G)^-1 (M_cc^-1 h_c + pd_c [+ P Lambda_y^-1 pd_y: pfl_s]),
                 u   = J_y^-T (S [v_a; 0] + h_y - M_yc M_cc^-1 h_c) + pd_y,
             which is the module docstring's law with mu, rho, lambda_c and R substituted
-            (the coupling term of eq:qa_ref_bar cancels lambda_c's part of eq:qa_ref)."""
+            (the coupling term of eq:qa_ref_bar cancels lambda_c's part of eq:qa_ref).
+            Everything is unrolled into Python float arithmetic (no calls, no arrays)."""
+            e0, e1, e2, e3, e4, e5, e6, e7, e8, e9 = e
+            kp0, kp1, kp2, kd0, kd1, kd2, kc0, kc1, kdc0, kdc1 = self._gain_floats
+            # -K_dy ydot~ - K_py y~ and -K_dc qdot_c~ - K_pc q_c~
+            y0, y1, y2 = -(kp0 * e0 + kd0 * e5), -(kp1 * e1 + kd1 * e6), -(kp2 * e2 + kd2 * e7)
+            pc0, pc1 = -(kc0 * e3 + kdc0 * e8), -(kc1 * e4 + kdc1 * e9)
             (
                 (m00, m01, m02, m03, m04),
                 (m10, m11, m12, m13, m14),
@@ -467,74 +502,99 @@ def PflController_(T):
                 (m30, m31, m32, m33, m34),
                 (m40, m41, m42, m43, m44),
             ) = M
-            # M is positive definite; a singular M_cc (a broken model) gives NaN, refused below.
-            i00, i01, i10, i11 = _inv2((m33, m34, m43, m44)) or (math.nan,) * 4
-            # P = M_cc^-1 M_cy (2 x 3)
+            # M_cc^-1; M is positive definite, a singular M_cc (a broken model) gives NaN,
+            # refused below.
+            det = m33 * m44 - m34 * m43
+            r = 1.0 / det if det != 0.0 else math.nan
+            i00, i01, i10, i11 = m44 * r, -m34 * r, -m43 * r, m33 * r
+            # P = M_cc^-1 M_cy (2 x 3) and the Schur complement S = M_yy - M_yc P
             p00, p01, p02 = i00 * m30 + i01 * m40, i00 * m31 + i01 * m41, i00 * m32 + i01 * m42
             p10, p11, p12 = i10 * m30 + i11 * m40, i10 * m31 + i11 * m41, i10 * m32 + i11 * m42
-            S = (
-                m00 - m03 * p00 - m04 * p10,
-                m01 - m03 * p01 - m04 * p11,
-                m02 - m03 * p02 - m04 * p12,
-                m10 - m13 * p00 - m14 * p10,
-                m11 - m13 * p01 - m14 * p11,
-                m12 - m13 * p02 - m14 * p12,
-                m20 - m23 * p00 - m24 * p10,
-                m21 - m23 * p01 - m24 * p11,
-                m22 - m23 * p02 - m24 * p12,
-            )
-            (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = J_y
-            S_inv, J_y_inv = _inv3(S), _inv3((j00, j01, j02, j10, j11, j12, j20, j21, j22))
-            if S_inv is None or J_y_inv is None:
+            s0, s1, s2 = m00 - m03 * p00 - m04 * p10, m01 - m03 * p01 - m04 * p11, m02 - m03 * p02 - m04 * p12
+            s3, s4, s5 = m10 - m13 * p00 - m14 * p10, m11 - m13 * p01 - m14 * p11, m12 - m13 * p02 - m14 * p12
+            s6, s7, s8 = m20 - m23 * p00 - m24 * p10, m21 - m23 * p01 - m24 * p11, m22 - m23 * p02 - m24 * p12
+            # J_y^-1 = (k0 .. k8) and S^-1 by their adjugates.
+            j0, j1, j2, j3, j4, j5, j6, j7, j8 = J_y
+            a0, a3, a6 = j4 * j8 - j5 * j7, j5 * j6 - j3 * j8, j3 * j7 - j4 * j6
+            det_J = j0 * a0 + j1 * a3 + j2 * a6
+            a0, a3, a6 = s4 * s8 - s5 * s7, s5 * s6 - s3 * s8, s3 * s7 - s4 * s6
+            det_S = s0 * a0 + s1 * a3 + s2 * a6
+            Lambda_y_inv = None
+            if det_J == 0.0 or det_S == 0.0:
                 cond = math.inf
             else:
-                Lambda_y_inv = _mul3(S_inv, (j00, j10, j20, j01, j11, j21, j02, j12, j22))
-                k0, k1, k2, k3, k4, k5, k6, k7, k8 = J_y_inv
-                J_y_inv_T = (k0, k3, k6, k1, k4, k7, k2, k5, k8)
-                cond = _norm1_3(Lambda_y_inv) * _norm1_3(_mul3(J_y_inv_T, S))
+                r = 1.0 / det_J
+                k0, k1, k2 = (j4 * j8 - j5 * j7) * r, (j2 * j7 - j1 * j8) * r, (j1 * j5 - j2 * j4) * r
+                k3, k4, k5 = (j5 * j6 - j3 * j8) * r, (j0 * j8 - j2 * j6) * r, (j2 * j3 - j0 * j5) * r
+                k6, k7, k8 = (j3 * j7 - j4 * j6) * r, (j1 * j6 - j0 * j7) * r, (j0 * j4 - j1 * j3) * r
+                r = 1.0 / det_S
+                t0, t1, t2 = a0 * r, (s2 * s7 - s1 * s8) * r, (s1 * s5 - s2 * s4) * r
+                t3, t4, t5 = a3 * r, (s0 * s8 - s2 * s6) * r, (s2 * s3 - s0 * s5) * r
+                t6, t7, t8 = a6 * r, (s1 * s6 - s0 * s7) * r, (s0 * s4 - s1 * s3) * r
+                # cond_1(Lambda_y^-1) = |S^-1 J_y^T|_1 |J_y^-T S|_1 <= |S^-1|_1 |J_y|_inf |J_y^-1|_inf |S|_1:
+                # the exact figure only when this bound does not already clear the threshold.
+                cond = (
+                    max(abs(t0) + abs(t3) + abs(t6), abs(t1) + abs(t4) + abs(t7), abs(t2) + abs(t5) + abs(t8))
+                    * max(abs(j0) + abs(j1) + abs(j2), abs(j3) + abs(j4) + abs(j5), abs(j6) + abs(j7) + abs(j8))
+                    * max(abs(k0) + abs(k1) + abs(k2), abs(k3) + abs(k4) + abs(k5), abs(k6) + abs(k7) + abs(k8))
+                    * max(abs(s0) + abs(s3) + abs(s6), abs(s1) + abs(s4) + abs(s7), abs(s2) + abs(s5) + abs(s8))
+                )
+                if not cond <= self._max_cond:
+                    S_inv, S = (t0, t1, t2, t3, t4, t5, t6, t7, t8), (s0, s1, s2, s3, s4, s5, s6, s7, s8)
+                    Lambda_y_inv = _mul3(S_inv, (j0, j3, j6, j1, j4, j7, j2, j5, j8))
+                    cond = _norm1_3(Lambda_y_inv) * _norm1_3(_mul3((k0, k3, k6, k1, k4, k7, k2, k5, k8), S))
             self._check_condition(cond, _LAMBDA_Y_NAME, _LAMBDA_Y_HINT, x)
-            lambda_c_G = (-p00, -p01, -p10, -p11)
-            g00, g01, g10, g11 = lambda_c_G_inv = _inv2(lambda_c_G) or (math.inf,) * 4
-            cond = _norm1_2(lambda_c_G) * _norm1_2(lambda_c_G_inv)
+            # lambda_c G = -P [I 0]^T and its inverse (g00 .. g11)
+            a, b, c, d = -p00, -p01, -p10, -p11
+            det = a * d - b * c
+            if det == 0.0:
+                cond = math.inf
+            else:
+                r = 1.0 / det
+                g00, g01, g10, g11 = d * r, -b * r, -c * r, a * r
+                cond = max(abs(a) + abs(c), abs(b) + abs(d)) * max(abs(g00) + abs(g10), abs(g01) + abs(g11))
             self._check_condition(cond, _LAMBDA_C_G_NAME, _LAMBDA_C_G_HINT, x)
             h0, h1, h2, h3, h4 = h
             c0, c1 = i00 * h3 + i01 * h4, i10 * h3 + i11 * h4  # M_cc^-1 h_c
-            w0, w1 = c0 + pd_c[0], c1 + pd_c[1]
-            y0, y1, y2 = pd_y
-            if not self._coupling:  # + P Lambda_y^-1 pd_y
+            w0, w1 = c0 + pc0, c1 + pc1
+            if not self._coupling:  # + P Lambda_y^-1 pd_y, Lambda_y^-1 = S^-1 J_y^T
+                if Lambda_y_inv is None:
+                    Lambda_y_inv = _mul3((t0, t1, t2, t3, t4, t5, t6, t7, t8), (j0, j3, j6, j1, j4, j7, j2, j5, j8))
                 l0, l1, l2, l3, l4, l5, l6, l7, l8 = Lambda_y_inv
                 a0, a1, a2 = l0 * y0 + l1 * y1 + l2 * y2, l3 * y0 + l4 * y1 + l5 * y2, l6 * y0 + l7 * y1 + l8 * y2
                 w0 += p00 * a0 + p01 * a1 + p02 * a2
                 w1 += p10 * a0 + p11 * a1 + p12 * a2
             v0, v1 = g00 * w0 + g01 * w1, g10 * w0 + g11 * w1  # v_a (eq:qa_ref, eq:qa_ref_bar)
-            s0, s1, s2, s3, s4, s5, s6, s7, s8 = S
             b0 = s0 * v0 + s1 * v1 + h0 - m03 * c0 - m04 * c1
             b1 = s3 * v0 + s4 * v1 + h1 - m13 * c0 - m14 * c1
             b2 = s6 * v0 + s7 * v1 + h2 - m23 * c0 - m24 * c1
-            k0, k1, k2, k3, k4, k5, k6, k7, k8 = J_y_inv  # u = J_y^-T b + pd_y (u:proposed)
+            # u = J_y^-T b + pd_y (u:proposed)
             return [
                 k0 * b0 + k3 * b1 + k6 * b2 + y0,
                 k1 * b0 + k4 * b1 + k7 * b2 + y1,
                 k2 * b0 + k5 * b1 + k8 * b2 + y2,
             ]
 
-        def _lean_1_1(self, M, J_y, h, pd_y, pd_c, x):
+        def _lean_1_1(self, M, J_y, h, e, x):
             """`_lean_3_2` for one output and one passive joint (scalars)."""
+            kp, kd, kpc, kdc = self._gain_floats
+            e0, e1, e2, e3 = e
+            pd_y, pd_c = -(kp * e0 + kd * e2), -(kpc * e1 + kdc * e3)
             (m00, m01), (m10, m11) = M
             p = m10 / m11 if m11 != 0.0 else math.nan  # P = M_cc^-1 M_cy
             s = m00 - m01 * p  # S
-            j = J_y[0][0]
+            j = J_y[0]
             Lambda_y_inv = j / s if s != 0.0 else math.inf
             cond = abs(Lambda_y_inv) * abs(1.0 / Lambda_y_inv) if Lambda_y_inv != 0.0 else math.inf
             self._check_condition(cond, _LAMBDA_Y_NAME, _LAMBDA_Y_HINT, x)
             cond = abs(p) * abs(1.0 / p) if p != 0.0 else math.inf  # lambda_c G = -p
             self._check_condition(cond, _LAMBDA_C_G_NAME, _LAMBDA_C_G_HINT, x)
             c = h[1] / m11  # M_cc^-1 h_c
-            w = c + pd_c[0]
+            w = c + pd_c
             if not self._coupling:
-                w += p * Lambda_y_inv * pd_y[0]
+                w += p * Lambda_y_inv * pd_y
             v = -w / p  # v_a = (lambda_c G)^-1 w
-            return [(s * v + h[0] - m01 * c) / j + pd_y[0]]
+            return [(s * v + h[0] - m01 * c) / j + pd_y]
 
         def _check_condition(self, cond, name, hint, x):
             if not cond <= self._max_cond:

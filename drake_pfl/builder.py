@@ -43,14 +43,18 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, Output
 from pydrake.systems.primitives import Adder, ConstantVectorSource, PortSwitch, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_pfl.model import add_mechanism, apply_plant_parameters
+from drake_pfl.model import add_mechanism, apply_plant_parameters, make_plant
 from drake_pfl.scenario import Scenario
 from drake_pfl.systems.crane import (
     AddCraneDrive,
     AddJointStateSelector,
     CranePorts,
+    InputShaping,
+    SwingMode,
     add_crane_mechanism,
     apply_crane_parameters,
+    oscillatory_modes,
+    plumb_reference,
 )
 from drake_pfl.systems.meshcat_overlay import MeshcatOverlay
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES, PflController
@@ -168,11 +172,16 @@ def AddActuation(
 
 
 def AddCrane(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario) -> CranePorts:
-    """The crane's drive along the scenario's trolley move (shaped for the swing modes of the
-    simulated plant, as the operator's shaper would be designed for the load it carries)."""
+    """The crane's drive along the scenario's trolley move, shaped (shaping.kind) for the swing
+    modes of the simulated plant, as the operator's shaper would be designed for the load it
+    carries: the passive chain's (shaping.modes: passive) or the closed loop's with the
+    scenario's controller (closed_loop: `CraneClosedLoopModes`)."""
     design = plant.CreateDefaultContext()
     apply_plant_parameters(plant, design, scenario.plant)
     apply_crane_parameters(plant, design, scenario.crane)
+    modes = None
+    if scenario.shaping.kind != "none" and scenario.shaping.modes == "closed_loop":
+        modes = CraneClosedLoopModes(scenario)
     return AddCraneDrive(
         builder,
         plant,
@@ -181,7 +190,48 @@ def AddCrane(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario)
         scenario.shaping,
         duration=scenario.duration,
         plant_context=design,
+        modes=modes,
     )
+
+
+def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
+    """The poles of the continuous closed loop of a crane scenario (Drake's `Linearize` of
+    `MakeSuspendedPlatformDiagram(scenario, loop="continuous")`), unshaped, about the trolley at
+    rest at its start and the chain at rest at q = 0: the chain's, the drive's (two per axis,
+    near -2 pi bandwidth_hz), the motors' with thrusters, and the drive PidController's two
+    integrator states (at 0: ki = 0); sorted by real part. The move is delayed past t = 0, so
+    the command (and the feed-forward) is at rest there."""
+    from pydrake.systems.framework import InputPortSelection, OutputPortSelection
+    from pydrake.systems.primitives import Linearize
+
+    if scenario.crane is None:
+        raise ValueError("CraneClosedLoopPoles needs a scenario with a crane")
+    move = scenario.trolley_move
+    at_rest = dataclasses.replace(
+        scenario,
+        shaping=InputShaping(),
+        trolley_move=dataclasses.replace(move, start_time=max(move.start_time, 1.0)),
+        duration=max(scenario.duration, move.start_time + 1.0),
+        initial_state=dataclasses.replace(scenario.initial_state, q=None, v=None),
+    )
+    diagram = MakeSuspendedPlatformDiagram(at_rest, loop="continuous")
+    context = CreateScenarioContext(diagram, at_rest)
+    A = Linearize(
+        diagram, context, input_port_index=InputPortSelection.kNoInput, output_port_index=OutputPortSelection.kNoOutput
+    ).A()
+    poles = np.linalg.eigvals(A)
+    return poles[np.lexsort((poles.imag, poles.real))]
+
+
+def CraneClosedLoopModes(scenario: Scenario) -> list[SwingMode]:
+    """The oscillatory modes of the crane scenario's closed loop (`CraneClosedLoopPoles`),
+    lowest first: what a shaper with shaping.modes: closed_loop is designed for."""
+    if scenario.actuation == "none":
+        raise ValueError("shaping.modes: closed_loop needs the platform on (actuation: ideal or thrusters)")
+    modes = oscillatory_modes(CraneClosedLoopPoles(scenario))
+    if not modes:
+        raise ValueError("shaping.modes: closed_loop: the closed loop has no oscillatory mode to shape for")
+    return modes
 
 
 def AddWind(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, gust: bool = False) -> WindBlock:
@@ -221,10 +271,19 @@ def SumSpatialForces(builder: DiagramBuilder, plant: MultibodyPlant, forces: lis
     builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
 
-def AddReference(builder: DiagramBuilder, scenario: Scenario) -> OutputPort:
+def AddReference(builder: DiagramBuilder, scenario: Scenario, crane: CranePorts | None = None) -> OutputPort:
     """A constant set point, or the sinusoidal reference as a TrajectorySource of the
-    position's cubic Hermite interpolation and its derivative (q_ref, v_ref)."""
-    if scenario.reference_trajectory is None:
+    position's cubic Hermite interpolation and its derivative (q_ref, v_ref); with a crane whose
+    acceleration the controller knows (crane.feed_forward and crane.hold_plumb), the set point
+    that holds the load plumb under the commanded acceleration (`plumb_reference`)."""
+    if crane is not None and scenario.crane.feed_forward and scenario.crane.hold_plumb:
+        model = make_plant(scenario.mechanism)  # the controller's nominal model
+        blend = scenario.crane.plumb_blend_time
+        trajectory = plumb_reference(
+            crane.command, model, model.CreateDefaultContext(), scenario.x_ref(), blend_time=blend
+        )
+        source = TrajectorySource(trajectory, output_derivative_order=1)
+    elif scenario.reference_trajectory is None:
         source = ConstantVectorSource(scenario.x_ref())
     else:
         n = scenario.num_joints
@@ -417,7 +476,7 @@ def MakeSuspendedPlatformDiagram(
         )
         for mode in modes
     ]
-    reference = AddReference(builder, scenario)
+    reference = AddReference(builder, scenario, crane)
     if interactive:
         total = builder.AddNamedSystem("reference_with_offset", Adder(2, 2 * scenario.num_joints))
         builder.Connect(reference, total.get_input_port(0))

@@ -15,7 +15,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_pfl.checks import Checker, ConfigError, ScenarioError, load_config
 from drake_pfl.model import MECHANISMS, PlantParameters, get_mechanism, package_data_dir
-from drake_pfl.systems.crane import CraneConfig, InputShaping, TrolleyMove
+from drake_pfl.systems.crane import PLUMB_JOINTS, CraneConfig, InputShaping, TrolleyMove
 from drake_pfl.systems.pfl_controller import PflControllerParams
 from drake_pfl.systems.sensors import SensorsConfig, measurement_channels
 from drake_pfl.systems.state_estimator import EstimatorConfig
@@ -182,6 +182,26 @@ class Scenario:
             self.trolley_move.check(c.at("trolley_move"), self.crane)
             self.shaping.check(c.at("shaping"))
             c.require("model", self.model == "suspended_platform", "must be suspended_platform with a crane")
+            c.require(
+                "shaping.modes",
+                self.shaping.modes != "closed_loop" or self.shaping.kind == "none" or self.actuation != "none",
+                "is closed_loop, which needs the platform on (actuation: ideal or thrusters)",
+            )
+            if self.crane.feed_forward and self.crane.hold_plumb:
+                # The plumb set point replaces q1, q2, q4, q5 of the scenario's (docs/crane.md section 7).
+                q_ref = _or_zeros(self.reference.q, n)
+                moved = [j for j, value in zip(mech.joints, q_ref) if value != 0.0 and j in PLUMB_JOINTS]
+                c.require(
+                    "reference.q",
+                    not moved,
+                    f"must be zero on {', '.join(PLUMB_JOINTS)} with crane.hold_plumb (the set point follows the "
+                    f"plumb equilibrium there); nonzero on {', '.join(moved)}; or set crane.hold_plumb: false",
+                )
+                c.require(
+                    "reference_trajectory",
+                    self.reference_trajectory is None,
+                    "must be unset with crane.hold_plumb (or set crane.hold_plumb: false)",
+                )
             c.require(
                 "feedback",
                 self.feedback == "true_state",

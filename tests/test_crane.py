@@ -21,6 +21,7 @@ from drake_pfl.studies.crane import (
     CRANE_CASES,
     CRANE_SCENARIOS,
     chain_load_swing,
+    crane_move,
     crane_poles,
     crane_study,
     load_swing,
@@ -41,6 +42,8 @@ from drake_pfl.systems.crane import (
     base_acceleration_generalized_forces,
     design_shaper,
     make_crane_plant,
+    oscillatory_modes,
+    plumb_equilibrium,
     swing_modes,
     zv_shaper,
     zvd_shaper,
@@ -187,6 +190,106 @@ def test_base_acceleration_term_is_gravity_of_the_opposite_field(plants):
     fixed.SetPositions(fc, [0.3, -0.4, 0.2, 0.5, 0.1])
     tau_a = base_acceleration_generalized_forces(fixed, fc, np.array([0.0, 0.0, -G]))
     np.testing.assert_allclose(tau_a, -fixed.CalcGravityGeneralizedForces(fc), rtol=0, atol=1e-12)
+
+
+def test_base_acceleration_term_equals_a_hand_worked_planar_case(plants):
+    """In the x-z plane (q1 = q3 = q4 = 0, absolute cable angles phi1 = q2, phi2 = q2 + q5, a
+    point at depth l on a cable at (-l sin phi, 0, -l cos phi)), worked by hand from
+    tau_a = -sum_i m_i (dp_i/dq)^T a with the cables' first moments about their tops
+    S1 = (m_c1 / 2 + m_p + m_c2 + m_l) L1 and S2 = (m_c2 / 2 + m_l) L2:
+    tau_q2 = S1 (a_x cos phi1 - a_z sin phi1) + S2 (a_x cos phi2 - a_z sin phi2),
+    tau_q5 = S2 (a_x cos phi2 - a_z sin phi2), and zero on q1, q3, q4 (a has no y)."""
+    _, _, fixed, fc = plants
+    S1 = (M_C1 / 2 + M_P + M_C2 + M_L) * L1
+    S2 = (M_C2 / 2 + M_L) * L2
+    rng = np.random.default_rng(7)
+    iq, iv = indices(fixed, SUSPENDED_JOINTS)
+    for _ in range(5):
+        phi1, phi2 = rng.uniform(-1.0, 1.0, 2)
+        ax, az = rng.uniform(-3.0, 3.0, 2)
+        q = np.zeros(5)
+        q[iq[1]], q[iq[4]] = phi1, phi2 - phi1
+        fixed.SetPositions(fc, q)
+        tau = base_acceleration_generalized_forces(fixed, fc, [ax, 0.0, az])
+        lever2 = ax * math.cos(phi2) - az * math.sin(phi2)
+        expected = np.zeros(5)
+        expected[iv[1]] = S1 * (ax * math.cos(phi1) - az * math.sin(phi1)) + S2 * lever2
+        expected[iv[4]] = S2 * lever2
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12)
+
+
+def test_plumb_equilibrium_equals_the_hand_worked_planar_case(plants):
+    """A trolley accelerating at a along x: cable 2 hangs along g - a, phi2 = atan(a / g)
+    (a cable at phi points along (-sin phi, 0, -cos phi)), and the load is below the trolley,
+    L1 sin phi1 + L2 sin phi2 = 0, so q2 = phi1 = -asin(L2 sin phi2 / L1), q5 = phi2 - phi1.
+    Along y (q1, q4 about x: a cable at psi points along (0, sin psi, -cos psi)):
+    psi2 = -atan(a / g), q1 = psi1 = -asin(L2 sin psi2 / L1), q4 = psi2 - psi1. Any
+    horizontal a: the load's offset is zero and q4, q5 carry no torque in the field g - a."""
+    _, _, fixed, fc = plants
+    iq, iv = indices(fixed, SUSPENDED_JOINTS)
+    for a in (0.1, 1.0, -2.5):
+        phi2 = math.atan(a / G)
+        phi1 = -math.asin(L2 * math.sin(phi2) / L1)
+        q = plumb_equilibrium(fixed, fc, [a, 0.0, 0.0])
+        expected = np.zeros(5)
+        expected[iq[1]], expected[iq[4]] = phi1, phi2 - phi1
+        np.testing.assert_allclose(q, expected, rtol=0, atol=1e-10)
+        psi2 = -math.atan(a / G)
+        psi1 = -math.asin(L2 * math.sin(psi2) / L1)
+        q = plumb_equilibrium(fixed, fc, [0.0, a, 0.0])
+        expected = np.zeros(5)
+        expected[iq[0]], expected[iq[3]] = psi1, psi2 - psi1
+        np.testing.assert_allclose(q, expected, rtol=0, atol=1e-10)
+    a_W = np.array([0.6, -0.8, 0.0])
+    q = plumb_equilibrium(fixed, fc, a_W, q3=-1.0)
+    fixed.SetPositions(fc, q)
+    tau = fixed.CalcGravityGeneralizedForces(fc) + base_acceleration_generalized_forces(fixed, fc, a_W)
+    assert np.max(np.abs(tau[[iv[3], iv[4]]])) < 1e-9
+    assert np.max(np.abs(chain_load_swing(q[None, :]))) < 1e-10
+    with pytest.raises(ValueError, match="horizontal"):
+        plumb_equilibrium(fixed, fc, [0.0, 0.0, 1.0])
+
+
+def test_plumb_set_point_is_an_equilibrium_of_the_feed_forward_law_and_q0_is_not(plants):
+    """The fixed model with the inertial force tau_a of a constant trolley acceleration applied
+    (the crane's dynamics, docs/crane.md section 7), PFL-C told the acceleration, at rest: on
+    the plumb set point (reference = state = plumb_equilibrium) every joint's acceleration is
+    zero, so the load can be held plumb; at q = 0 with reference 0 the joints accelerate, so
+    it cannot (q = 0 is no equilibrium in the tilted field g - a)."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
+    from drake_pfl.systems.platform_actuation import MakePlatformActuation
+
+    a_W = np.array([0.8, 0.3, 0.0])
+    _, _, fixed, fc = plants
+
+    def accelerations(q):
+        builder = DiagramBuilder()
+        plant = builder.AddSystem(make_plant(FIXED))
+        actuation = builder.AddSystem(MakePlatformActuation(plant, FIXED))
+        wrench, poses = actuation.GetInputPort("wrench"), actuation.GetInputPort("body_poses")
+        controller = builder.AddSystem(PflController(FIXED.name, PflControllerParams(mode="pfl_c")))
+        builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+        builder.Connect(controller.get_wrench_output_port(), wrench)
+        builder.Connect(plant.get_body_poses_output_port(), poses)
+        builder.Connect(actuation.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+        reference = builder.AddSystem(ConstantVectorSource(np.concatenate((q, np.zeros(5)))))
+        builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
+        base = builder.AddSystem(ConstantVectorSource(a_W))
+        builder.Connect(base.get_output_port(), controller.get_base_acceleration_input_port())
+        fixed.SetPositions(fc, q)
+        tau_a = builder.AddSystem(ConstantVectorSource(base_acceleration_generalized_forces(fixed, fc, a_W)))
+        builder.Connect(tau_a.get_output_port(), plant.get_applied_generalized_force_input_port())
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(plant.GetMyContextFromRoot(context), np.concatenate((q, np.zeros(5))))
+        return diagram.EvalTimeDerivatives(context).CopyToVector()[-5:]
+
+    q_star = plumb_equilibrium(fixed, fc, a_W)
+    assert np.max(np.abs(accelerations(q_star))) < 1e-9
+    vdot0 = accelerations(np.zeros(5))
+    assert np.max(np.abs(vdot0)) > 0.1  # q = 0 is no equilibrium under the acceleration
 
 
 def test_base_acceleration_term_is_the_sum_over_bodies_and_converts_to_autodiff(plants):
@@ -556,27 +659,37 @@ def test_two_mode_shaping_removes_the_residual_swing_of_a_5_m_move():
 # 8. The transport study: shipped scenarios, bad fields, poles, Meshcat, play, the feed-forward.
 
 
-def test_shipped_crane_scenarios_are_the_five_cases_ideal_and_on_the_thrusters():
-    expected = {  # name: (actuation, shaping, feed_forward)
-        "crane_passive": ("none", "none", True),
-        "crane_shaped": ("none", "zv_two_modes", True),
-        "crane_pfl_c_feed_forward": ("ideal", "none", True),
-        "crane_pfl_c": ("ideal", "none", False),
-        "crane_shaped_pfl_c": ("ideal", "zv_two_modes", True),
-        "crane_pfl_c_feed_forward_thrusters": ("thrusters", "none", True),
-        "crane_pfl_c_thrusters": ("thrusters", "none", False),
-        "crane_shaped_pfl_c_thrusters": ("thrusters", "zv_two_modes", True),
+def test_shipped_crane_scenarios_are_the_six_cases_ideal_and_on_the_thrusters():
+    expected = {  # name: (actuation, shaping kind, shaping modes, feed_forward)
+        "crane_passive": ("none", "none", "passive", True),
+        "crane_shaped": ("none", "zv_two_modes", "passive", True),
+        "crane_pfl_c_feed_forward": ("ideal", "none", "passive", True),
+        "crane_pfl_c": ("ideal", "none", "passive", False),
+        "crane_shaped_pfl_c": ("ideal", "zv_two_modes", "passive", True),
+        "crane_closed_loop_shaped_pfl_c": ("ideal", "zv", "closed_loop", False),
+        "crane_pfl_c_feed_forward_thrusters": ("thrusters", "none", "passive", True),
+        "crane_pfl_c_thrusters": ("thrusters", "none", "passive", False),
+        "crane_shaped_pfl_c_thrusters": ("thrusters", "zv_two_modes", "passive", True),
+        "crane_closed_loop_shaped_pfl_c_thrusters": ("thrusters", "zv", "closed_loop", False),
     }
     assert sorted(CRANE_SCENARIOS) == sorted(expected)
-    assert len(CRANE_CASES) == 5
-    for name, (actuation, shaping, feed_forward) in expected.items():
+    assert len(CRANE_CASES) == 6
+    for name, (actuation, kind, modes, feed_forward) in expected.items():
         s = load_scenario(name)
-        assert (s.actuation, s.shaping.kind, s.crane.feed_forward) == (actuation, shaping, feed_forward), name
+        assert (s.actuation, s.shaping.kind, s.shaping.modes, s.crane.feed_forward) == (
+            actuation,
+            kind,
+            modes,
+            feed_forward,
+        ), name
+        assert s.crane.hold_plumb, name
         assert s.trolley_move.points().tolist() == [[0.0, 0.0], [5.0, 0.0]]
         # The 5 m move at 1 m/s, 1 m/s^2: 1 s + 4 s + 1 s unshaped; zv_two_modes adds half of
-        # each swing period (docs/crane.md section 4: 2.676 s / 2 + 1.364 s / 2 = 2.02 s).
+        # each swing period (docs/crane.md section 4: 2.676 s / 2 + 1.364 s / 2 = 2.02 s); the
+        # closed-loop ZV half the damped period of PFL-C's mode (0.4774 Hz, zeta 0.198: 1.071 s).
         end = trolley_command(s).end_time
-        assert end == pytest.approx(6.0 if shaping == "none" else 6.0 + 2.676 / 2 + 1.364 / 2, abs=2e-3)
+        extra = {"none": 0.0, "zv_two_modes": 2.676 / 2 + 1.364 / 2, "zv": 0.5 / (0.4774 * math.sqrt(1 - 0.198**2))}
+        assert end == pytest.approx(6.0 + extra[kind], abs=3e-3), name
 
 
 @pytest.mark.parametrize(
@@ -598,6 +711,19 @@ def test_shipped_crane_scenarios_are_the_five_cases_ideal_and_on_the_thrusters()
             r"'feedback' must be true_state with a crane",
         ),
         ("crane: {}\n", r"'trolley_move' is required with a crane"),
+        (
+            "crane: {}\ntrolley_move: {goal: [5.0, 0.0]}\nshaping: {kind: zv, modes: closed}\n",
+            r"'shaping\.modes' is 'closed'; allowed values: passive, closed_loop",
+        ),
+        (
+            "crane: {}\ntrolley_move: {goal: [5.0, 0.0]}\nshaping: {kind: zv, modes: closed_loop}\nactuation: none\n",
+            r"'shaping\.modes' is closed_loop, which needs the platform on",
+        ),
+        (
+            "crane: {}\ntrolley_move: {goal: [5.0, 0.0]}\nreference: {q: [0.0, 0.1, 0.0, 0.0, 0.0]}\n",
+            r"'reference\.q' must be zero on q1, q2, q4, q5 with crane\.hold_plumb .* nonzero on q2",
+        ),
+        ("crane: {plumb_blend_time: 0.0}\ntrolley_move: {goal: [5.0, 0.0]}\n", r"'crane\.plumb_blend_time' must be"),
     ],
 )
 def test_bad_crane_fields_give_one_line_naming_the_field(tmp_path, text, match):
@@ -649,6 +775,46 @@ def test_crane_poles_are_the_chains_and_the_drives_and_a_stiff_drive_gives_the_f
         assert abs(np.prod(drive).real ** 0.5 / w**2 - 1) < 0.03
     assert errors[2.0] < 0.01  # the 2 Hz drive already leaves the chain's poles within 1 %
     assert errors[20.0] < errors[2.0] / 20  # and a stiffer drive brings them closer
+
+
+def test_closed_loop_shaper_is_designed_from_the_closed_loops_oscillatory_poles():
+    """shaping.modes: closed_loop designs the shaper for the oscillatory poles of the scenario's
+    own closed loop (Drake's Linearize, `crane_poles`): for PFL-C one mode (x and y alike), about
+    0.477 Hz with damping ratio 0.198. The ZV shaper for it leaves that mode no residual; the
+    passive two-mode shaper leaves it 0.18 of its unshaped amplitude."""
+    from drake_pfl.builder import CraneClosedLoopModes
+
+    s = load_scenario("crane_closed_loop_shaped_pfl_c")
+    poles = crane_poles(s)
+    upper = poles[poles.imag > 1e-9]
+    assert len(upper) == 2 and abs(upper[0] - upper[1]) < 1e-9  # x and y
+    (mode,) = CraneClosedLoopModes(s)
+    assert mode.frequency_hz == pytest.approx(abs(upper[0]) / (2 * math.pi), rel=1e-12)
+    assert mode.damping_ratio == pytest.approx(-upper[0].real / abs(upper[0]), rel=1e-12)
+    assert mode.frequency_hz == pytest.approx(0.4774, abs=1e-3) and mode.damping_ratio == pytest.approx(0.198, abs=1e-3)
+    shaper = trolley_command(s).shaper
+    assert shaper == zv_shaper(mode)
+    assert shaper.residual_vibration(mode) < 1e-12
+    passive = trolley_command(load_scenario("crane_shaped_pfl_c")).shaper
+    assert passive.residual_vibration(mode) > 0.1
+    assert oscillatory_modes(np.array([-1 + 2j, -1 - 2j, -1 + 2j, -3.0])) == [
+        SwingMode(frequency_hz=math.sqrt(5) / (2 * math.pi), damping_ratio=1 / math.sqrt(5))
+    ]
+
+
+def test_a_shaper_for_the_closed_loop_leaves_pfl_c_a_smaller_residual_than_one_for_the_passive_chain():
+    """PFL-C not told the acceleration, the 5 m move, residual over 5 s after the stop: the ZV
+    shaper of the closed loop's mode leaves 9.6 mm, the passive chain's two-mode ZV 45 mm, no
+    shaping 223 mm (docs/crane.md section 8)."""
+    base = load_scenario("crane_closed_loop_shaped_pfl_c")
+    residual = {}
+    for kind, modes in (("zv", "closed_loop"), ("zv_two_modes", "passive"), ("none", "passive")):
+        s = dataclasses.replace(base, duration=13.0, shaping=InputShaping(kind=kind, modes=modes))
+        move = crane_move(s, name=kind, window=5.0)
+        assert move.outcome == "completed"
+        residual[kind] = move.kpis.residual_swing_peak
+    assert residual["zv"] < 0.35 * residual["zv_two_modes"]
+    assert residual["zv_two_modes"] < 0.35 * residual["none"]
 
 
 def test_meshcat_draws_the_runway_the_bridge_and_the_trolley():
@@ -728,35 +894,36 @@ def test_comparison_study_gives_one_row_per_scenario_with_finite_kpis(tmp_path):
     assert math.isfinite(energy) and energy > 0
 
 
-@pytest.mark.slow
-def test_constant_acceleration_settles_the_load_cable_along_the_effective_gravity():
-    """A trolley at constant acceleration a (0.1 m/s^2, 10 s, from -5 m to 0: the triangle's
-    first half): at rest in the trolley's frame, the passive joints carry no torque only with
-    the load's cable along g - a, so q2 + q5 = atan(a / g) whatever the controller (measured
-    0.01022 against 0.01019). PFL-C holds the load's deviation from plumb at 15.6 mm, below the
-    23 mm of a chain hanging straight along g - a. The feed-forward of a changes it by 0.02 mm:
-    at the paper's gains the output loop rejects the inertial force -m a by itself, and what
-    keeps the load off plumb is the equilibrium, not the model error (docs/crane.md section 8)."""
+def test_constant_acceleration_the_feed_forward_holds_the_load_plumb_and_without_it_the_load_lags():
+    """A trolley at constant acceleration a (0.1 m/s^2, from -5 m towards 5 m: the first 10 s of
+    the triangle), measured over [8.5, 9.5] s (before the plumb set point starts its ramp to the
+    braking at 10 s - plumb_blend_time / 2). At rest in the trolley's frame the passive joints
+    carry no torque only with the load's cable along g - a, so q2 + q5 = atan(a / g) whatever
+    the controller (hand-worked). Told the acceleration (feed_forward, hold_plumb), PFL-C holds
+    the load plumb below the trolley: its deviation is below 1 % of the 23 mm of a chain
+    hanging straight along g - a (measured 0.03 mm; the tolerance of docs/crane.md section 7).
+    Not told (feed_forward: false), PFL-C keeps q = 0 as its set point and settles to a
+    compromise, 15.6 mm off plumb (between half and 0.8 of the straight chain's)."""
     from drake_pfl.studies.simulate import simulate
 
     a = 0.1
     base = load_scenario("crane_pfl_c_feed_forward")
+    assert base.crane.feed_forward and base.crane.hold_plumb
     results = {}
     for feed_forward in (True, False):
         s = dataclasses.replace(
             base,
-            duration=10.0,
+            duration=9.5,
             crane=dataclasses.replace(base.crane, feed_forward=feed_forward, max_acceleration=a),
             trolley_move=dataclasses.replace(base.trolley_move, start=[-5.0, 0.0], goal=[5.0, 0.0]),
         )
         r = simulate(scenario=s)
         assert r.completed
-        late = r.t >= 9.0
-        q = r.q[late]
-        results[feed_forward] = (np.mean(q[:, 1] + q[:, 4]), np.mean(np.abs(chain_load_swing(q[::50])[:, 0])))
+        q = r.q[r.t >= 8.5]
+        results[feed_forward] = (np.mean(q[:, 1] + q[:, 4]), np.max(np.abs(chain_load_swing(q[::50]))))
     tilt = math.atan(a / G)
     straight = (L1 + L2) * math.sin(tilt)
-    for feed_forward, (cable, swing) in results.items():
-        assert abs(abs(cable) / tilt - 1) < 0.01, feed_forward
-        assert 0.5 * straight < swing < 0.8 * straight, feed_forward
-    assert abs(results[True][1] - results[False][1]) < 1e-3
+    for feed_forward, (cable, _) in results.items():
+        assert abs(cable / tilt - 1) < 0.01, feed_forward
+    assert results[True][1] < 0.01 * straight
+    assert 0.5 * straight < results[False][1] < 0.8 * straight

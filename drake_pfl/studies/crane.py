@@ -183,7 +183,7 @@ CRANE_CASES = (
     ("shaped", "platform off, zv_two_modes shaping", "crane_shaped", None),
     (
         "pfl_c_feed_forward",
-        "PFL-C, trolley acceleration fed forward",
+        "PFL-C, trolley acceleration fed forward, plumb set point",
         "crane_pfl_c_feed_forward",
         "crane_pfl_c_feed_forward_thrusters",
     ),
@@ -193,6 +193,12 @@ CRANE_CASES = (
         "zv_two_modes shaping and PFL-C with feed-forward",
         "crane_shaped_pfl_c",
         "crane_shaped_pfl_c_thrusters",
+    ),
+    (
+        "closed_loop_shaped_pfl_c",
+        "ZV shaping for the closed loop's mode, PFL-C without feed-forward",
+        "crane_closed_loop_shaped_pfl_c",
+        "crane_closed_loop_shaped_pfl_c_thrusters",
     ),
 )
 CRANE_SCENARIOS = tuple(name for case in CRANE_CASES for name in case[2:] if name is not None)
@@ -216,13 +222,19 @@ CSV_COLUMNS = (
 
 def trolley_command(scenario) -> TrolleyCommand:
     """The (shaped) trolley command of a crane scenario, as the builder's `AddCrane` makes it:
-    the shaper designed for the swing modes of the simulated plant (scenario.plant)."""
+    the shaper designed for the swing modes of the simulated plant (scenario.plant), passive or
+    of the closed loop (shaping.modes)."""
     plant = make_crane_plant()
     design = plant.CreateDefaultContext()
     apply_plant_parameters(plant, design, scenario.plant)
     apply_crane_parameters(plant, design, scenario.crane)
     kind = scenario.shaping.kind
-    modes = swing_modes(plant, design) if kind != "none" else []
+    if kind != "none" and scenario.shaping.modes == "closed_loop":
+        from drake_pfl.builder import CraneClosedLoopModes
+
+        modes = CraneClosedLoopModes(scenario)
+    else:
+        modes = swing_modes(plant, design) if kind != "none" else []
     return MakeTrolleyCommand(
         scenario.trolley_move, scenario.crane, design_shaper(kind, modes), duration=scenario.duration
     )
@@ -576,29 +588,9 @@ def crane_pole_rows(out, name: str) -> list[dict]:
 
 
 def crane_poles(scenario) -> np.ndarray:
-    """The poles of the continuous closed loop of a crane scenario (Drake's `Linearize` of
-    `MakeSuspendedPlatformDiagram(scenario, loop="continuous")`) about the trolley at rest at
-    its start and the chain at rest at q = 0: the chain's, the drive's (two per axis, near
-    -2 pi bandwidth_hz) and the drive PidController's two integrator states (at 0: ki = 0),
-    sorted by real part. The move is delayed past t = 0 so the command is at rest there."""
-    from pydrake.systems.framework import InputPortSelection, OutputPortSelection
-    from pydrake.systems.primitives import Linearize
+    """The poles of the continuous closed loop of a crane scenario about the trolley at rest at
+    its start and the chain at rest at q = 0, sorted by real part: the builder's
+    `CraneClosedLoopPoles` (Drake's `Linearize`), which a closed-loop shaper is designed from."""
+    from drake_pfl.builder import CraneClosedLoopPoles
 
-    from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
-
-    if scenario.crane is None:
-        raise ValueError("crane_poles needs a scenario with a crane")
-    move = scenario.trolley_move
-    at_rest = dataclasses.replace(
-        scenario,
-        trolley_move=dataclasses.replace(move, start_time=max(move.start_time, 1.0)),
-        duration=max(scenario.duration, move.start_time + 1.0),
-        initial_state=dataclasses.replace(scenario.initial_state, q=None, v=None),
-    )
-    diagram = MakeSuspendedPlatformDiagram(at_rest, loop="continuous")
-    context = CreateScenarioContext(diagram, at_rest)
-    A = Linearize(
-        diagram, context, input_port_index=InputPortSelection.kNoInput, output_port_index=OutputPortSelection.kNoOutput
-    ).A()
-    poles = np.linalg.eigvals(A)
-    return poles[np.lexsort((poles.imag, poles.real))]
+    return CraneClosedLoopPoles(scenario)

@@ -40,7 +40,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_pfl.checks import Checker
-from drake_pfl.model import MODELS_PACKAGE, add_mechanism, get_mechanism, models_package_xml
+from drake_pfl.model import LOAD_BODY, MODELS_PACKAGE, add_mechanism, get_mechanism, models_package_xml
 
 CRANE_URDF = "suspended_platform_crane.urdf"
 CRANE_URL = f"package://{MODELS_PACKAGE}/{CRANE_URDF}"
@@ -49,6 +49,9 @@ TROLLEY_BODY = "trolley"
 SUSPENSION_BODY = "crane"  # the suspension point (origin of its body frame)
 SUSPENDED_JOINTS = get_mechanism("suspended_platform").joints  # q1..q5
 SHAPING_KINDS = ("none", "zv", "zvd", "zv_two_modes", "zvd_two_modes")
+# Which swing modes a shaper is designed for: the passive chain's (`swing_modes`) or the
+# closed loop's with the scenario's controller (the builder's `CraneClosedLoopPoles`).
+SHAPING_MODES = ("passive", "closed_loop")
 
 # Bounds no construction-site crane trolley drive leaves.
 MAX_TROLLEY_MASS_KG = 1e5
@@ -95,6 +98,14 @@ class CraneConfig:
     # The controller's knowledge of the crane: true feeds the trolley's commanded acceleration
     # forward into the PFL law (docs/crane.md); false leaves it an unknown disturbance.
     feed_forward: bool = True
+    # With feed_forward, the set point of q1, q2, q4, q5 follows the equilibrium that holds the
+    # load plumb below the trolley under the commanded acceleration (`plumb_equilibrium`);
+    # false keeps the scenario's fixed set point. Without feed_forward the controller knows no
+    # acceleration, and the plumb equilibrium of none is the fixed set point q = 0.
+    hold_plumb: bool = True
+    # [s] the window over which the plumb set point averages the commanded acceleration
+    # (`plumb_reference`): its steps become ramps this long.
+    plumb_blend_time: float = 0.25
 
     def check(self, c: Checker, *, travelling_mass: float | None = None) -> None:
         """`travelling_mass`: everything the drive accelerates [kg] (trolley and the suspended
@@ -108,6 +119,7 @@ class CraneConfig:
         c.positive("max_force", self.max_force, high=MAX_FORCE_N, unit=" N")
         c.positive("rail_half_length_x", self.rail_half_length_x, high=MAX_RAIL_HALF_LENGTH_M, unit=" m")
         c.positive("rail_half_length_y", self.rail_half_length_y, high=MAX_RAIL_HALF_LENGTH_M, unit=" m")
+        c.positive("plumb_blend_time", self.plumb_blend_time, high=60.0, unit=" s")
         if travelling_mass is not None:
             needed = travelling_mass * self.max_acceleration
             c.require(
@@ -189,9 +201,13 @@ class InputShaping:
     linearization (`swing_modes`), not from the config."""
 
     kind: str = "none"
+    # passive: the modes of the passive chain (`swing_modes`); closed_loop: the oscillatory
+    # poles of the scenario's closed loop (the platform's controller on), docs/crane.md section 4.
+    modes: str = "passive"
 
     def check(self, c: Checker) -> None:
         c.choice("kind", self.kind, SHAPING_KINDS)
+        c.choice("modes", self.modes, SHAPING_MODES)
 
 
 # Swing modes and shapers.
@@ -294,6 +310,23 @@ def fixed_suspension_model(plant: MultibodyPlant, plant_context=None):
     return fixed, context
 
 
+def oscillatory_modes(poles, *, rel_tol: float = 1e-6) -> list[SwingMode]:
+    """The distinct oscillatory modes among the eigenvalues `poles` of a linearized system,
+    lowest natural frequency first: f = |lambda| / 2 pi, zeta = -Re lambda / |lambda| (0 for an
+    unstable or undamped pair). Pairs equal to rel_tol in f and zeta (the x and y swings of a
+    symmetric chain) are one mode."""
+    eig = np.asarray(poles, dtype=complex)
+    eig = eig[eig.imag > 1e-9 * np.maximum(1.0, np.abs(eig))]
+    modes: list[SwingMode] = []
+    for lam in sorted(eig, key=abs):
+        f = float(abs(lam) / (2 * math.pi))
+        zeta = max(0.0, float(-lam.real / abs(lam)))
+        if modes and abs(f - modes[-1].frequency_hz) <= rel_tol * f and abs(zeta - modes[-1].damping_ratio) <= rel_tol:
+            continue
+        modes.append(SwingMode(frequency_hz=f, damping_ratio=zeta))
+    return modes
+
+
 def swing_modes(plant: MultibodyPlant, plant_context=None, *, rel_tol: float = 1e-6) -> list[SwingMode]:
     """The distinct oscillatory modes of the passive suspended chain (no platform wrench, the
     suspension point held still) about rest, lowest first: Drake's `Linearize` of the fixed
@@ -304,15 +337,7 @@ def swing_modes(plant: MultibodyPlant, plant_context=None, *, rel_tol: float = 1
     linear = Linearize(
         fixed, context, input_port_index=InputPortSelection.kNoInput, output_port_index=OutputPortSelection.kNoOutput
     )
-    eig = np.linalg.eigvals(linear.A())
-    eig = eig[eig.imag > 1e-9]
-    modes: list[SwingMode] = []
-    for lam in sorted(eig, key=abs):
-        f = abs(lam) / (2 * math.pi)
-        if modes and abs(f - modes[-1].frequency_hz) <= rel_tol * f:
-            continue
-        modes.append(SwingMode(frequency_hz=float(f), damping_ratio=max(0.0, float(-lam.real / abs(lam)))))
-    return modes
+    return oscillatory_modes(np.linalg.eigvals(linear.A()), rel_tol=rel_tol)
 
 
 # The trolley command.
@@ -450,13 +475,15 @@ def AddCraneDrive(
     *,
     duration: float,
     plant_context=None,
+    modes: list[SwingMode] | None = None,
 ) -> CranePorts:
     """The trolley command (shaped for the swing modes of `plant` with the parameters in
     `plant_context`, default its default context) and the drive: per axis
     F = sat(m a_cmd + k_p (x_cmd - x) + k_d (v_cmd - v), +-max_force), with m the travelling
     mass, k_p = m w^2, k_d = 2 zeta m w, w = 2 pi bandwidth_hz; connected to the plant's
     actuation input (the drive owns it: the trolley joints are the crane plant's only
-    actuated joints)."""
+    actuated joints). `modes`: what the shaper is designed for (None: the passive chain's
+    `swing_modes` of `plant` in `plant_context`)."""
     c = Checker("crane")
     if plant_context is None:
         plant_context = plant.CreateDefaultContext()
@@ -480,8 +507,10 @@ def AddCraneDrive(
                 f"is {crane.max_force:g} N, above the actuator {actuator.name()}'s effort limit "
                 f"{actuator.effort_limit():g} N (the URDF's)",
             )
-    modes = swing_modes(plant, plant_context) if shaping.kind != "none" else []
-    if shaping.kind != "none" and len(modes) > 2:
+    passive_design = modes is None
+    if passive_design:
+        modes = swing_modes(plant, plant_context) if shaping.kind != "none" else []
+    if passive_design and shaping.kind != "none" and len(modes) > 2:
         raise ValueError(
             f"the x and y swings have different modes ({len(modes)} distinct; platform I_xx != I_yy?); "
             "one shaper cannot cancel them all"
@@ -537,3 +566,99 @@ def base_acceleration_generalized_forces(plant: MultibodyPlant, plant_context, a
     W = plant.world_frame()
     J = plant.CalcJacobianCenterOfMassTranslationalVelocity(plant_context, JacobianWrtVariable.kV, W, W)
     return -plant.CalcTotalMass(plant_context) * (J.T @ np.asarray(a_W))
+
+
+# The set point that holds the load plumb below an accelerating suspension point.
+
+PLUMB_JOINTS = ("q1", "q2", "q4", "q5")  # the unknowns of the plumb equilibrium; q3 (yaw) is given
+
+
+def plumb_equilibrium(
+    plant: MultibodyPlant, plant_context, a_W, *, q3: float = 0.0, tol: float = 1e-12, max_iterations: int = 30
+) -> np.ndarray:
+    """q (5) of the fixed 5-DOF model `plant` (parameters in `plant_context`) at which, with the
+    suspension point accelerating at a_W (3, horizontal), (i) the passive joints q4, q5 feel no
+    torque from the effective field g - a_W (cable 2 hangs along it, so they can rest there) and
+    (ii) the load's origin is directly below the suspension point (its horizontal deviation from
+    plumb is zero); the yaw q3 is given. The output joints q1, q2 are held there by the
+    platform's wrench. Newton's method on those four equations from q = 0 (central-difference
+    Jacobian); raises ValueError if it does not converge (docs/crane.md section 7)."""
+    a_W = np.asarray(a_W, dtype=float).reshape(3)
+    if not np.all(np.isfinite(a_W)) or a_W[2] != 0.0:
+        raise ValueError(f"a_W must be a finite horizontal acceleration [ax, ay, 0], got {a_W}")
+    context = plant_context
+    index = {name: plant.GetJointByName(name).position_start() for name in SUSPENDED_JOINTS}
+    passive = [plant.GetJointByName(name).velocity_start() for name in ("q4", "q5")]
+    load = plant.GetBodyByName(LOAD_BODY).body_frame()
+    world = plant.world_frame()
+    q = np.zeros(plant.num_positions())
+    q[index["q3"]] = q3
+
+    def torques_and_offset(z):
+        """The effective field's torques on q4, q5 [N m] and the load's horizontal offset [m]."""
+        for name, value in zip(PLUMB_JOINTS, z):
+            q[index[name]] = value
+        plant.SetPositions(context, q)
+        tau = plant.CalcGravityGeneralizedForces(context) + base_acceleration_generalized_forces(plant, context, a_W)
+        return tau[passive], plant.CalcPointsPositions(context, load, np.zeros(3), world).ravel()[:2]
+
+    # Torques in units of gravity's torque on q4 at 90 degrees (m g of cable 2 and load times
+    # their lever), so that both residuals are lengths of order L2.
+    scale = abs(float(torques_and_offset([0.0, 0.0, math.pi / 2, 0.0])[0][0])) or 1.0
+
+    def residual(z):
+        tau, offset = torques_and_offset(z)
+        return np.concatenate((tau / scale, offset))
+
+    z = np.zeros(4)
+    r = residual(z)
+    h = 1e-6
+    for _ in range(max_iterations):
+        if np.max(np.abs(r)) <= tol:
+            break
+        J = np.column_stack([(residual(z + h * e) - residual(z - h * e)) / (2 * h) for e in np.eye(4)])
+        z = z - np.linalg.solve(J, r)
+        r = residual(z)
+    if np.max(np.abs(r)) <= tol:
+        return q.copy()
+    raise ValueError(f"plumb_equilibrium did not converge for a_W = {a_W} (residual {np.max(np.abs(r)):.3g})")
+
+
+def plumb_reference(
+    command: TrolleyCommand, plant: MultibodyPlant, plant_context, x_ref, *, blend_time: float
+) -> PiecewisePolynomial:
+    """The controller's reference when it knows the trolley's commanded acceleration: the
+    positions q_ref (n rows; q3 the scenario's, everything else from the set point x_ref, which
+    is zero there) with q1, q2, q4, q5 the `plumb_equilibrium` of the commanded acceleration
+    averaged over a window of `blend_time` centred on t,
+    a_s(t) = (v_cmd(t + T/2) - v_cmd(t - T/2)) / T (the command is known ahead). a_s is
+    piecewise linear; q_ref is the plumb equilibrium at its knots, linear in between (a
+    first-order hold: its derivative is v_ref, for a TrajectorySource of derivative order 1).
+    The average turns the acceleration's steps into ramps the chain can follow, with a
+    consistent v_ref (docs/crane.md section 7.1). `plant` is the controller's model (the fixed
+    5-DOF plant)."""
+    if not blend_time > 0.0:
+        raise ValueError(f"blend_time must be positive, got {blend_time}")
+    x_ref = np.asarray(x_ref, dtype=float)
+    n = plant.num_positions()
+    q3 = x_ref[plant.GetJointByName("q3").position_start()]
+    trajectory = command.trajectory
+    t_begin, t_end = trajectory.start_time(), trajectory.end_time()
+    half = 0.5 * blend_time
+    breaks = np.asarray(trajectory.get_segment_times())
+    knots = np.unique(np.clip(np.concatenate((breaks - half, breaks + half, [t_begin, t_end])), t_begin, t_end))
+
+    def speed(t):
+        return np.asarray(trajectory.EvalDerivative(float(np.clip(t, t_begin, t_end)), 1)).ravel()
+
+    cache: dict[tuple[float, float], np.ndarray] = {}
+    values = []
+    for t in knots:
+        a = (speed(t + half) - speed(t - half)) / blend_time
+        key = (round(float(a[0]), 12), round(float(a[1]), 12))
+        if key not in cache:
+            cache[key] = plumb_equilibrium(plant, plant_context, [key[0], key[1], 0.0], q3=q3)
+        q = x_ref[:n].copy()
+        q[:] = cache[key]
+        values.append(q)
+    return PiecewisePolynomial.FirstOrderHold(knots, np.column_stack(values))

@@ -302,7 +302,13 @@ class ThrustAllocator:
         """The closed-form thrusts (four Python floats) for u_P = [fx, fy, tz] (Python floats),
         with the documented priority when u_P is infeasible; no arrays allocated."""
         (l0, l1, l2, l3), (h0, h1, h2, h3) = self._low, self._high
-        P0, P1, P2, P3 = self._scaled(fx, fy, tz)
+        (a0, b0, c0), (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = self._Q
+        P0, P1, P2, P3 = (
+            a0 * fx + b0 * fy + c0 * tz,
+            a1 * fx + b1 * fy + c1 * tz,
+            a2 * fx + b2 * fy + c2 * tz,
+            a3 * fx + b3 * fy + c3 * tz,
+        )
         lo = max(l0 - P0, l1 - P1, l2 - P2, l3 - P3)
         if lo > min(h0 - P0, h1 - P1, h2 - P2, h3 - P3):
             # Infeasible: keep tau_z and scale the force down; if tau_z alone is infeasible,
@@ -504,6 +510,8 @@ def ThrustAllocation_(T):
             # The float path: R_PC in closed form (None: from the plant), and the planar index
             # [Fx, Fy, tau_z] of each wrench component.
             self._yaw = find_yaw_map(plant) if T is float else None
+            if self._yaw is not None and self._yaw.position is None:
+                self._cos_sin_constant = (math.cos(self._yaw.offset), math.sin(self._yaw.offset))
             self._components = tuple(_PLANAR_INDEX[c] for c in mechanism.wrench_components)
             n, nu, N = self._plant.num_positions(), mechanism.num_outputs, config.count
             self._n = n
@@ -567,7 +575,9 @@ def ThrustAllocation_(T):
             if yaw is None:
                 R = self.CalcR_PC_from_plant(x[: self._n])
                 return float(R[0, 0]), float(R[1, 0])
-            a = yaw.offset if yaw.position is None else yaw.offset + yaw.sign * x.item(yaw.position)
+            if yaw.position is None:
+                return self._cos_sin_constant
+            a = yaw.offset + yaw.sign * x.item(yaw.position)
             return math.cos(a), math.sin(a)
 
         def _planar_floats(self, u):
@@ -582,18 +592,22 @@ def ThrustAllocation_(T):
         def CalcThrustCommand(self, u, x):
             """The thrusts for u (frame C) at the state x."""
             if T is float:
-                c, s = self._cos_sin_PC(np.asarray(x, dtype=float))
-                fx, fy, tz = self._planar_floats(np.asarray(u, dtype=float))
-                fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]
-                if self._allocator.has_closed_form:
-                    return np.array(self._allocator.closed_form_floats(fx, fy, tz))
-                return self._allocator.solve_qp(np.array([fx, fy, tz]))
+                return self._thrust_command_floats(np.asarray(u, dtype=float), np.asarray(x, dtype=float))
             u3 = self._E @ u
             R_PC = self.CalcR_PC(x[: self._n])
             u_P = np.concatenate((R_PC @ u3[:2], u3[2:]))
             u_P_value = ExtractValue(u_P).ravel()
             f_value = self._allocator.solve(u_P_value)
             return f_value + self._allocator.linear_map(f_value) @ (u_P - u_P_value)
+
+        def _thrust_command_floats(self, u, x):
+            """CalcThrustCommand's float path for float arrays u and x."""
+            c, s = self._cos_sin_PC(x)
+            fx, fy, tz = u.tolist() if self._components == (0, 1, 2) else self._planar_floats(u)
+            fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]
+            if self._allocator.has_closed_form:
+                return np.array(self._allocator.closed_form_floats(fx, fy, tz))
+            return self._allocator.solve_qp(np.array([fx, fy, tz]))
 
         def CalcRealizedWrench(self, f, x):
             """u (frame C) of the thrusts f at the state x."""
@@ -608,9 +622,8 @@ def ThrustAllocation_(T):
             return self._E.T @ u3
 
         def _CalcThrustCommand(self, context, output):
-            output.SetFromVector(
-                self.CalcThrustCommand(self._wrench_port.Eval(context), self._state_port.Eval(context))
-            )
+            u, x = self._wrench_port.Eval(context), self._state_port.Eval(context)
+            output.SetFromVector(self._thrust_command_floats(u, x) if T is float else self.CalcThrustCommand(u, x))
 
         def _CalcRealizedWrench(self, context, output):
             output.SetFromVector(

@@ -357,6 +357,39 @@ def test_lean_path_refuses_and_acts_at_the_threshold_like_the_expression_path():
                 assert np.abs(u - expected).max() < 1e-12 * np.abs(expected).max()
 
 
+@pytest.mark.parametrize("mode", ["pfl_s", "pfl_c"])
+@pytest.mark.parametrize("compensation", [True, False])
+def test_compiled_kernel_equals_the_python_lean_path(mode, compensation):
+    """The compiled kernel (numba) does the Python lean path's operations in the same order:
+    the same wrench to the last bit or two, over the whole circle of yaw (wrapped errors)."""
+    from drake_pfl.systems import pfl_controller
+
+    if pfl_controller.compiled_kernel_3_2() is None:
+        pytest.skip("numba not installed")
+    controller = PflController("suspended_platform", PflControllerParams(mode=mode, compensation=compensation))
+    assert controller.evaluates_compiled()
+    worst = 0.0
+    for x, x_ref in random_states(5, 500, seed=5 + len(mode) + compensation):
+        x[2] = x[2] * 3.0  # yaw errors beyond pi: wrapped
+        u = controller.CalcWrench(x, x_ref)
+        expected = controller._calc_wrench_python(x, x_ref)
+        worst = max(worst, np.abs(u - expected).max() / np.abs(expected).max())
+    assert worst < 1e-15
+
+
+def test_without_numba_the_lean_path_stays_in_python(monkeypatch):
+    from drake_pfl.systems import pfl_controller
+
+    monkeypatch.setattr(pfl_controller, "_COMPILED", {})
+    monkeypatch.setenv("DRAKE_PFL_NO_NUMBA", "1")
+    controller = PflController("suspended_platform", PflControllerParams())
+    assert controller.evaluates_lean() and not controller.evaluates_compiled()
+    ad = controller.ToAutoDiffXd()
+    for x, x_ref in random_states(5, 20, seed=21):
+        expected = autodiff_values(ad, x, x_ref)
+        assert np.abs(controller.CalcWrench(x, x_ref) - expected).max() < 1e-12 * np.abs(expected).max()
+
+
 # The built-in hold.
 def build_held_loop(scenario, *, own_hold: bool):
     """plant + actuation + controller(period), or the same with the controller unheld

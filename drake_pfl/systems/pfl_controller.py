@@ -42,6 +42,7 @@ With `period`, the controller holds its wrench: u is its discrete state, updated
 import copy
 import dataclasses
 import math
+import os
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -160,6 +161,140 @@ def _norm1_3(A):
     """||A||_1 = max_j sum_i |A_ij| of a 3 x 3 matrix."""
     a, b, c, d, e, f, g, h, i = A
     return max(abs(a) + abs(d) + abs(g), abs(b) + abs(e) + abs(h), abs(c) + abs(f) + abs(i))
+
+
+# The lean kernel of n_y = 3, n_c = 2 compiled (numba, when installed): the arithmetic of
+# `_lean_3_2` (same operations in the same order, so the same floats), J_y from the fitted closed
+# form, the state error and the PD terms, for the common case only: it reports `ok` = False
+# (then the Python path decides, refuses or acts exactly as before) when an input or the wrench
+# is not finite or either condition figure (the bound for Lambda_y^-1) is above the threshold.
+# Compiled on the first call and cached on disk (docs/performance.md: about 2-4 s once, 0.3 s
+# from the cache; 15 % of a 30 s case A run saved).
+def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):  # pragma: no cover (compiled)
+    e0, e1, e2, e3, e4 = x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3], x[4] - x_ref[4]
+    e5, e6, e7, e8, e9 = x[5] - x_ref[5], x[6] - x_ref[6], x[7] - x_ref[7], x[8] - x_ref[8], x[9] - x_ref[9]
+    u = np.empty(3)
+    if not math.isfinite(e0 + e1 + e2 + e3 + e4 + e5 + e6 + e7 + e8 + e9):
+        return u, False
+    for i in wrap:  # the yaw errors into [-pi, pi] (q only: i < 5)
+        if i == 0:
+            e0 -= _TWO_PI * round(e0 / _TWO_PI)
+        elif i == 1:
+            e1 -= _TWO_PI * round(e1 / _TWO_PI)
+        elif i == 2:
+            e2 -= _TWO_PI * round(e2 / _TWO_PI)
+        elif i == 3:
+            e3 -= _TWO_PI * round(e3 / _TWO_PI)
+        else:
+            e4 -= _TWO_PI * round(e4 / _TWO_PI)
+    kp0, kp1, kp2, kd0, kd1, kd2, kc0, kc1, kdc0, kdc1 = (
+        gains[0],
+        gains[1],
+        gains[2],
+        gains[3],
+        gains[4],
+        gains[5],
+        gains[6],
+        gains[7],
+        gains[8],
+        gains[9],
+    )
+    y0, y1, y2 = -(kp0 * e0 + kd0 * e5), -(kp1 * e1 + kd1 * e6), -(kp2 * e2 + kd2 * e7)
+    pc0, pc1 = -(kc0 * e3 + kdc0 * e8), -(kc1 * e4 + kdc1 * e9)
+    # J_y = A + B cos(q_j) + C sin(q_j) (rows of `jacobian`: A, B, C, row-major J_y)
+    c, s = math.cos(q_j), math.sin(q_j)
+    j0 = jacobian[0, 0] + (jacobian[1, 0] * c + jacobian[2, 0] * s)
+    j1 = jacobian[0, 1] + (jacobian[1, 1] * c + jacobian[2, 1] * s)
+    j2 = jacobian[0, 2] + (jacobian[1, 2] * c + jacobian[2, 2] * s)
+    j3 = jacobian[0, 3] + (jacobian[1, 3] * c + jacobian[2, 3] * s)
+    j4 = jacobian[0, 4] + (jacobian[1, 4] * c + jacobian[2, 4] * s)
+    j5 = jacobian[0, 5] + (jacobian[1, 5] * c + jacobian[2, 5] * s)
+    j6 = jacobian[0, 6] + (jacobian[1, 6] * c + jacobian[2, 6] * s)
+    j7 = jacobian[0, 7] + (jacobian[1, 7] * c + jacobian[2, 7] * s)
+    j8 = jacobian[0, 8] + (jacobian[1, 8] * c + jacobian[2, 8] * s)
+    m00, m01, m02, m03, m04 = M[0, 0], M[0, 1], M[0, 2], M[0, 3], M[0, 4]
+    m10, m11, m12, m13, m14 = M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[1, 4]
+    m20, m21, m22, m23, m24 = M[2, 0], M[2, 1], M[2, 2], M[2, 3], M[2, 4]
+    m30, m31, m32, m33, m34 = M[3, 0], M[3, 1], M[3, 2], M[3, 3], M[3, 4]
+    m40, m41, m42, m43, m44 = M[4, 0], M[4, 1], M[4, 2], M[4, 3], M[4, 4]
+    det = m33 * m44 - m34 * m43
+    if det == 0.0:
+        return u, False
+    r = 1.0 / det
+    i00, i01, i10, i11 = m44 * r, -m34 * r, -m43 * r, m33 * r
+    p00, p01, p02 = i00 * m30 + i01 * m40, i00 * m31 + i01 * m41, i00 * m32 + i01 * m42
+    p10, p11, p12 = i10 * m30 + i11 * m40, i10 * m31 + i11 * m41, i10 * m32 + i11 * m42
+    s0, s1, s2 = m00 - m03 * p00 - m04 * p10, m01 - m03 * p01 - m04 * p11, m02 - m03 * p02 - m04 * p12
+    s3, s4, s5 = m10 - m13 * p00 - m14 * p10, m11 - m13 * p01 - m14 * p11, m12 - m13 * p02 - m14 * p12
+    s6, s7, s8 = m20 - m23 * p00 - m24 * p10, m21 - m23 * p01 - m24 * p11, m22 - m23 * p02 - m24 * p12
+    a0, a3, a6 = j4 * j8 - j5 * j7, j5 * j6 - j3 * j8, j3 * j7 - j4 * j6
+    det_J = j0 * a0 + j1 * a3 + j2 * a6
+    a0, a3, a6 = s4 * s8 - s5 * s7, s5 * s6 - s3 * s8, s3 * s7 - s4 * s6
+    det_S = s0 * a0 + s1 * a3 + s2 * a6
+    if det_J == 0.0 or det_S == 0.0:
+        return u, False
+    r = 1.0 / det_J
+    k0, k1, k2 = (j4 * j8 - j5 * j7) * r, (j2 * j7 - j1 * j8) * r, (j1 * j5 - j2 * j4) * r
+    k3, k4, k5 = (j5 * j6 - j3 * j8) * r, (j0 * j8 - j2 * j6) * r, (j2 * j3 - j0 * j5) * r
+    k6, k7, k8 = (j3 * j7 - j4 * j6) * r, (j1 * j6 - j0 * j7) * r, (j0 * j4 - j1 * j3) * r
+    r = 1.0 / det_S
+    t0, t1, t2 = a0 * r, (s2 * s7 - s1 * s8) * r, (s1 * s5 - s2 * s4) * r
+    t3, t4, t5 = a3 * r, (s0 * s8 - s2 * s6) * r, (s2 * s3 - s0 * s5) * r
+    t6, t7, t8 = a6 * r, (s1 * s6 - s0 * s7) * r, (s0 * s4 - s1 * s3) * r
+    cond = (
+        max(abs(t0) + abs(t3) + abs(t6), abs(t1) + abs(t4) + abs(t7), abs(t2) + abs(t5) + abs(t8))
+        * max(abs(j0) + abs(j1) + abs(j2), abs(j3) + abs(j4) + abs(j5), abs(j6) + abs(j7) + abs(j8))
+        * max(abs(k0) + abs(k1) + abs(k2), abs(k3) + abs(k4) + abs(k5), abs(k6) + abs(k7) + abs(k8))
+        * max(abs(s0) + abs(s3) + abs(s6), abs(s1) + abs(s4) + abs(s7), abs(s2) + abs(s5) + abs(s8))
+    )
+    if not cond <= max_cond:
+        return u, False
+    a, b, cc, d = -p00, -p01, -p10, -p11
+    det = a * d - b * cc
+    if det == 0.0:
+        return u, False
+    r = 1.0 / det
+    g00, g01, g10, g11 = d * r, -b * r, -cc * r, a * r
+    cond = max(abs(a) + abs(cc), abs(b) + abs(d)) * max(abs(g00) + abs(g10), abs(g01) + abs(g11))
+    if not cond <= max_cond:
+        return u, False
+    h0, h1, h2, h3, h4 = h[0], h[1], h[2], h[3], h[4]
+    c0, c1 = i00 * h3 + i01 * h4, i10 * h3 + i11 * h4
+    w0, w1 = c0 + pc0, c1 + pc1
+    if not coupling:  # + P Lambda_y^-1 pd_y, Lambda_y^-1 = S^-1 J_y^T (as _mul3)
+        l0, l1, l2 = t0 * j0 + t1 * j1 + t2 * j2, t0 * j3 + t1 * j4 + t2 * j5, t0 * j6 + t1 * j7 + t2 * j8
+        l3, l4, l5 = t3 * j0 + t4 * j1 + t5 * j2, t3 * j3 + t4 * j4 + t5 * j5, t3 * j6 + t4 * j7 + t5 * j8
+        l6, l7, l8 = t6 * j0 + t7 * j1 + t8 * j2, t6 * j3 + t7 * j4 + t8 * j5, t6 * j6 + t7 * j7 + t8 * j8
+        a0, a1, a2 = l0 * y0 + l1 * y1 + l2 * y2, l3 * y0 + l4 * y1 + l5 * y2, l6 * y0 + l7 * y1 + l8 * y2
+        w0 += p00 * a0 + p01 * a1 + p02 * a2
+        w1 += p10 * a0 + p11 * a1 + p12 * a2
+    v0, v1 = g00 * w0 + g01 * w1, g10 * w0 + g11 * w1
+    b0 = s0 * v0 + s1 * v1 + h0 - m03 * c0 - m04 * c1
+    b1 = s3 * v0 + s4 * v1 + h1 - m13 * c0 - m14 * c1
+    b2 = s6 * v0 + s7 * v1 + h2 - m23 * c0 - m24 * c1
+    u[0] = k0 * b0 + k3 * b1 + k6 * b2 + y0
+    u[1] = k1 * b0 + k4 * b1 + k7 * b2 + y1
+    u[2] = k2 * b0 + k5 * b1 + k8 * b2 + y2
+    return u, math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
+
+
+_COMPILED = {}  # "3_2": the compiled _kernel_3_2, or None without numba
+
+
+def compiled_kernel_3_2():
+    """`_kernel_3_2` compiled by numba (cached on disk), or None when numba is not installed or
+    DRAKE_PFL_NO_NUMBA is set (then the lean path stays in Python)."""
+    if "3_2" not in _COMPILED:
+        kernel = None
+        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
+            try:
+                import numba
+            except ImportError:
+                numba = None
+            if numba is not None:
+                kernel = numba.njit(cache=True, nogil=True)(_kernel_3_2)
+        _COMPILED["3_2"] = kernel
+    return _COMPILED["3_2"]
 
 
 def _fit_output_jacobian(plant, wrench_jacobian, mechanism, num_outputs, samples=8, tol=1e-12):
@@ -423,6 +558,33 @@ def PflController_(T):
             # when that form reproduces the plant's Jacobian (checked here); else the plant's.
             self._jacobian_fit = _fit_output_jacobian(plant, self._wrench_jacobian, self._mechanism, ny)
             self._lean_kernel = {(3, 2): self._lean_3_2, (1, 1): self._lean_1_1}[(ny, self._nc)]
+            # The compiled kernel (3, 2) needs the fitted J_y(q_j) and the state error's yaw
+            # wraps among the positions.
+            self._compiled = None
+            fit = self._jacobian_fit
+            if (
+                (ny, self._nc) == (3, 2)
+                and fit is not None
+                and fit[0] is not None
+                and all(i < n for i in self._wrap_list)
+            ):
+                kernel = compiled_kernel_3_2()
+                if kernel is not None:
+                    position, A, varying = fit
+                    jacobian = np.zeros((3, 9))
+                    jacobian[0] = A
+                    for k, b, d in varying:
+                        jacobian[1, k], jacobian[2, k] = b, d
+                    self._compiled = kernel
+                    self._compiled_args = (
+                        position,
+                        jacobian,
+                        np.array(self._gain_floats),
+                        np.array(self._wrap_list, dtype=np.int64),
+                        self._coupling,
+                        float(self._max_cond),
+                    )
+                    self._zeros_h = np.zeros(n)
 
         def output_jacobian(self, x) -> list[float]:
             """J_y (n_y x n_y, row-major Python floats) at the state x, as the lean path uses
@@ -453,7 +615,40 @@ def PflController_(T):
             ).tolist()
             return [value for r in self._jacobian_rows for value in J[r][:ny]]
 
+        def evaluates_compiled(self) -> bool:
+            """True if the lean path runs the compiled kernel (numba) in the common case."""
+            return self._lean and self._compiled is not None
+
+        def _calc_wrench_compiled(self, x, x_ref, a_W=None):
+            """The lean path's compiled kernel; the Python lean path whenever the kernel does
+            not vouch for its wrench (a refusal, a non-finite value: the same decisions)."""
+            if not math.isfinite(sum(x.tolist())):  # the plant refuses a non-finite state
+                return self._calc_wrench_python(x, x_ref, a_W)
+            plant, context = self._plant, self._plant_context
+            plant.SetPositionsAndVelocities(context, x)
+            M = plant.CalcMassMatrix(context)
+            if self._compensation:
+                if self._h_by_inverse_dynamics:
+                    plant.CalcForceElementsContribution(context, self._forces)
+                    h = plant.CalcInverseDynamics(context, self._zero_vdot, self._forces)
+                else:
+                    h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+                if a_W is not None:  # gravity g - a_W (docs/crane.md)
+                    h = h - self._base_acceleration_term(a_W)
+            else:
+                h = self._zeros_h
+            position, jacobian, gains, wrap, coupling, max_cond = self._compiled_args
+            u, ok = self._compiled(M, h, x, x_ref, x.item(position), jacobian, gains, wrap, coupling, max_cond)
+            if ok:
+                return u
+            return self._calc_wrench_python(x, x_ref, a_W)
+
         def _calc_wrench_lean(self, x, x_ref, a_W=None):
+            if self._compiled is not None:
+                return self._calc_wrench_compiled(x, x_ref, a_W)
+            return self._calc_wrench_python(x, x_ref, a_W)
+
+        def _calc_wrench_python(self, x, x_ref, a_W=None):
             """The same law by block elimination in Python floats (module docstring);
             T is float and J_u = [J_y 0] only."""
             plant, context = self._plant, self._plant_context

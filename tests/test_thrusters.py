@@ -307,6 +307,32 @@ def test_lean_float_path_equals_the_matrix_path(preset, yaw_closed_form, monkeyp
     np.testing.assert_allclose(realized_wrench(config, MECHANISM.name, q, f), expected, atol=1e-9)
 
 
+@pytest.mark.parametrize("min_thrust", [0.0, 2.0])
+def test_compiled_allocation_equals_the_python_float_path(min_thrust, monkeypatch):
+    """The compiled closed form (numba) does the Python float path's operations in the same
+    order: the same thrusts for feasible, force-infeasible and torque-infeasible wrenches at
+    any yaw; without numba the Python path runs."""
+    if thrusters.compiled_closed_form() is None:
+        pytest.skip("numba not installed")
+    config = four_thrusters(min_thrust=min_thrust)
+    allocation = ThrustAllocation(MECHANISM.name, config)
+    assert allocation.evaluates_compiled()
+    allocator = ThrustAllocator(config)
+    rng = np.random.default_rng(8)
+    wrenches = [allocator.B @ rng.uniform(min_thrust, config.max_thrust, 4) for _ in range(200)]
+    wrenches += list(rng.normal(0.0, [100.0, 100.0, 10.0], (200, 3)))  # mostly infeasible
+    wrenches += [np.array([rng.normal(0.0, 20.0), rng.normal(0.0, 20.0), t]) for t in (-40.0, 30.0, 100.0)]
+    for u in wrenches:
+        x = np.concatenate((rng.uniform(-4.0, 4.0, 5), rng.normal(0.0, 1.0, 5)))
+        f = allocation.CalcThrustCommand(u, x)
+        expected = allocation._thrust_command_python(u, x)
+        assert np.abs(f - expected).max() <= 1e-13 * config.max_thrust
+        assert f.min() >= config.min_thrust and f.max() <= config.max_thrust
+    monkeypatch.setattr(thrusters, "_COMPILED", {})
+    monkeypatch.setenv("DRAKE_PFL_NO_NUMBA", "1")
+    assert not ThrustAllocation(MECHANISM.name, config).evaluates_compiled()
+
+
 # Motors and the diagram.
 def _open_loop(config, u, q, *, ideal=False):
     """Plant (at q) with the thrusters (or the ideal actuation) under the constant u."""

@@ -40,6 +40,7 @@ import copy
 import dataclasses
 import math
 import operator
+import os
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -193,6 +194,76 @@ def _zero_wrench_margin(B, f_min, f_max) -> float:
     prog.AddLinearCost([-1.0], t)
     result = ClarabelSolver().Solve(prog)
     return float(result.GetSolution(t)[0]) if result.is_success() else -np.inf
+
+
+# The four-thruster closed form with the yaw rotation, compiled (numba, when installed): the
+# operations of `ThrustAllocation._thrust_command_floats` and `ThrustAllocator.closed_form_floats`
+# (with `_largest_scale`) in the same order, so the same floats. Compiled on the first call and
+# cached on disk (docs/performance.md).
+def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max):  # pragma: no cover
+    c, s = math.cos(angle), math.sin(angle)
+    fx, fy, tz = u[0], u[1], u[2]
+    fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]
+    P = np.empty(4)
+    for i in range(4):
+        P[i] = Q[i, 0] * fx + Q[i, 1] * fy + Q[i, 2] * tz
+    lo = max(low[0] - P[0], low[1] - P[1], low[2] - P[2], low[3] - P[3])
+    if lo > min(high[0] - P[0], high[1] - P[1], high[2] - P[2], high[3] - P[3]):
+        if tz > tau_high or tz < tau_low:
+            t = tau_high if tz > 0.0 else tau_low
+            for i in range(4):
+                P[i] = Q[i, 0] * 0.0 + Q[i, 1] * 0.0 + Q[i, 2] * t
+        else:
+            T = np.empty(4)
+            R = np.empty(4)
+            for i in range(4):
+                T[i] = Q[i, 0] * 0.0 + Q[i, 1] * 0.0 + Q[i, 2] * tz
+                R[i] = P[i] - T[i]
+            # _largest_scale(T, R)
+            tol = 1e-15 * (1.0 + max(abs(R[0]), abs(R[1]), abs(R[2]), abs(R[3])))
+            scale = 1.0
+            for i in range(4):
+                for j in range(i + 1, 4):
+                    h = R[j] - R[i]
+                    if h > tol:
+                        cap = ((high[j] - T[j]) - (low[i] - T[i])) / h
+                    elif h < -tol:
+                        cap = ((low[j] - T[j]) - (high[i] - T[i])) / h
+                    else:
+                        continue
+                    if cap < scale:
+                        scale = cap
+            if not scale > 0.0:
+                scale = 0.0
+            for i in range(4):
+                P[i] = T[i] + scale * R[i]
+        lo = max(low[0] - P[0], low[1] - P[1], low[2] - P[2], low[3] - P[3])
+    f = np.empty(4)
+    for i in range(4):
+        f[i] = nvec[i] * (P[i] + lo)
+    if min(f[0], f[1], f[2], f[3]) < f_min or max(f[0], f[1], f[2], f[3]) > f_max:  # only round-off
+        for i in range(4):
+            f[i] = min(max(f[i], f_min), f_max)
+    return f
+
+
+_COMPILED = {}
+
+
+def compiled_closed_form():
+    """`_closed_form_kernel` compiled by numba (cached on disk), or None when numba is not
+    installed or DRAKE_PFL_NO_NUMBA is set (then the float path stays in Python)."""
+    if "closed_form" not in _COMPILED:
+        kernel = None
+        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
+            try:
+                import numba
+            except ImportError:
+                numba = None
+            if numba is not None:
+                kernel = numba.njit(cache=True)(_closed_form_kernel)
+        _COMPILED["closed_form"] = kernel
+    return _COMPILED["closed_form"]
 
 
 # The unordered pairs (i, j), i < j, of four thrusters.
@@ -513,6 +584,20 @@ def ThrustAllocation_(T):
             if self._yaw is not None and self._yaw.position is None:
                 self._cos_sin_constant = (math.cos(self._yaw.offset), math.sin(self._yaw.offset))
             self._components = tuple(_PLANAR_INDEX[c] for c in mechanism.wrench_components)
+            # The compiled float path: the closed form, [Fx, Fy, tau_z] in order, R_PC in closed form.
+            self._compiled = None
+            allocator = self._allocator
+            if self._yaw is not None and allocator.has_closed_form and self._components == (0, 1, 2):
+                self._compiled = compiled_closed_form()
+                self._compiled_args = (
+                    np.array(allocator._Q),
+                    np.array(allocator._low),
+                    np.array(allocator._high),
+                    np.array(allocator._n),
+                    *allocator._tau_limits,
+                    allocator.f_min,
+                    allocator.f_max,
+                )
             n, nu, N = self._plant.num_positions(), mechanism.num_outputs, config.count
             self._n = n
             self._wrench_port = self.DeclareVectorInputPort("wrench", nu)
@@ -600,8 +685,19 @@ def ThrustAllocation_(T):
             f_value = self._allocator.solve(u_P_value)
             return f_value + self._allocator.linear_map(f_value) @ (u_P - u_P_value)
 
+        def evaluates_compiled(self) -> bool:
+            """True if the float path of the thrust command runs the compiled kernel (numba)."""
+            return self._compiled is not None
+
         def _thrust_command_floats(self, u, x):
             """CalcThrustCommand's float path for float arrays u and x."""
+            if self._compiled is not None:
+                yaw = self._yaw
+                angle = yaw.offset if yaw.position is None else yaw.offset + yaw.sign * x.item(yaw.position)
+                return self._compiled(u, angle, *self._compiled_args)
+            return self._thrust_command_python(u, x)
+
+        def _thrust_command_python(self, u, x):
             c, s = self._cos_sin_PC(x)
             fx, fy, tz = u.tolist() if self._components == (0, 1, 2) else self._planar_floats(u)
             fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]

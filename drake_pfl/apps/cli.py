@@ -122,9 +122,11 @@ def cmd_reproduce(args) -> int:
     for name in names:
         if name not in allowed:
             raise CliError(f"--only {name}: not one of reproduce's scenarios; allowed values: {', '.join(allowed)}")
+    if args.jobs is not None and args.jobs < 1:
+        raise CliError(f"--jobs must be at least 1, got {args.jobs}")
     prepare_output_dir(Path(args.out), what="--out", replace=False)
     meshcat = start_meshcat() if args.meshcat else None
-    reproduce(Path(args.out), names, meshcat=meshcat, quick=args.quick, force=args.force)
+    reproduce(Path(args.out), names, meshcat=meshcat, quick=args.quick, force=args.force, jobs=args.jobs)
     return 0
 
 
@@ -334,6 +336,11 @@ def make_parser() -> argparse.ArgumentParser:
         "which need the full run, and says so in the report",
     )
     p.add_argument("--force", action="store_true", help="rerun every scenario, even those whose inputs did not change")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        help="local worker processes the scenarios run on (default: one per core; --meshcat runs them all here)",
+    )
     p.set_defaults(func=cmd_reproduce)
     return parser
 

@@ -27,7 +27,6 @@ their parent, however it ends.
 
 import contextlib
 import csv
-import ctypes
 import dataclasses
 import hashlib
 import io
@@ -37,8 +36,6 @@ import multiprocessing.connection
 import multiprocessing.resource_tracker
 import os
 import signal
-import sys
-import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -49,6 +46,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from drake_pfl.checks import Checker, ConfigError, load_config
 from drake_pfl.io import write_text
 from drake_pfl.scenario import MAX_SEED, Scenario, load_scenario, validate_scenario
+from drake_pfl.studies.workers import bind_to_parent, sigint_held
 from drake_pfl.systems.wind import WindWindow
 
 # The parameters each distribution takes (all of them required, no others allowed).
@@ -469,21 +467,8 @@ def _claim_folder(out: Path, path: Path, config: CampaignConfig, base_text: str)
 # Local workers: spawned processes, each fed one run at a time through its own pipe.
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(0.5)
-    os._exit(1)
-
-
 def _worker_main(texts: tuple[str, str], conn, parent_pid: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            PR_SET_PDEATHSIG = 1
-            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != parent_pid:  # the parent died before the line above
-        os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()  # elsewhere than Linux
+    bind_to_parent(parent_pid)
     while True:
         try:
             run = conn.recv()
@@ -509,21 +494,10 @@ class _Worker:
         self.process = context.Process(
             target=_worker_main, args=(texts, child_conn, os.getpid()), name="drake-pfl campaign worker", daemon=True
         )
-        # Born with SIGINT blocked (the mask survives exec), so that a Ctrl-C at the
-        # terminal cannot end it with a traceback before it ignores SIGINT; and a SIGINT
-        # of the parent (which any of its threads may take) is held until the start is
-        # over, so that no worker is left half-started.
-        main = threading.current_thread() is threading.main_thread()
-        caught = []
-        if main:
-            handler = signal.signal(signal.SIGINT, lambda *_: caught.append(True))
-            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            self.process.start()
+            with sigint_held() as caught:  # born with SIGINT blocked; a Ctrl-C meanwhile is held
+                self.process.start()
         finally:
-            if main:
-                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-                signal.signal(signal.SIGINT, handler)
             child_conn.close()
         self.run = None
         if caught:

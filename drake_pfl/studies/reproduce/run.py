@@ -2,6 +2,12 @@
 controllers, a run of each, the claims that `claims.CLAIMS_BY_SCENARIO` names for it; then
 Table II, claims.json and the report.
 
+The scenarios (and the crane study) run on `jobs` local worker processes (default: one per
+core this process may use), each writing its own folder; the parent shows their progress, writes
+each scenario's key.json as it finishes and assembles the report in the order of `names`, so
+the files do not depend on `jobs`. With a Meshcat (a server in this process) everything runs
+here, one after the other. A Ctrl-C stops the workers; finished scenarios stay cached.
+
 A scenario whose inputs did not change since the last run into the same folder is not run
 again: its key (over the scenario's dumped YAML, the package's version and source, and the
 options) is stored with its claims, runs and Table II row in SCENARIO/key.json, written last;
@@ -12,6 +18,9 @@ claims (and Table II) that need the full run.
 import dataclasses
 import hashlib
 import json
+import multiprocessing
+import os
+import queue as queue_module
 import time
 from importlib import metadata
 from pathlib import Path
@@ -49,6 +58,7 @@ from drake_pfl.studies.reproduce.table_ii import (
     table_ii_row_of,
     write_table_ii,
 )
+from drake_pfl.studies.workers import bind_to_parent, sigint_held
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES
 
 QUICK_DURATION_S = 10.0  # every run of `reproduce --quick` [s]
@@ -83,7 +93,7 @@ class Progress:
         self._steps, self._step, self._start = steps, 0, start
 
     def __call__(self, text: str) -> None:
-        self._step += 1
+        self._step = min(self._step + 1, self._steps)
         bar = "#" * round(30 * self._step / self._steps)
         print(f"[{bar:<30}] {self._step}/{self._steps} {text} ({time.perf_counter() - self._start:.1f} s)", flush=True)
 
@@ -204,13 +214,34 @@ def cached(out: Path, name: str, key: dict, modes) -> dict | None:
     return stored
 
 
-def reproduce(out, names=REPRODUCE_NAMES, *, meshcat=None, quick: bool = False, force: bool = False) -> list[dict]:
+def default_jobs() -> int:
+    """The number of cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def reproduce(
+    out,
+    names=REPRODUCE_NAMES,
+    *,
+    meshcat=None,
+    quick: bool = False,
+    force: bool = False,
+    jobs: int | None = None,
+) -> list[dict]:
     """Runs the shipped scenarios `names` into `out` (the paper's with both controllers, those on
     the real thrusters with PFL-C), checks their claims and writes claims.json, Table II, report.md
     and report.html; with a Meshcat, the PFL-C runs are also recorded (SCENARIO/pfl_c/meshcat.html).
     Scenarios whose inputs did not change are reused (see the module's docstring) unless `force`;
-    `quick` shortens the runs and leaves out the claims that need the full run."""
+    `quick` shortens the runs and leaves out the claims that need the full run. `jobs`: local
+    worker processes (default `default_jobs()`; 1 runs everything in this process, as does a
+    Meshcat)."""
     out = Path(out)
+    jobs = default_jobs() if jobs is None else jobs
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"jobs is {jobs!r}; allowed values: a whole number of at least 1")
     unknown = [n for n in names if n not in REPRODUCE_NAMES]
     if unknown:
         raise ValueError(f"no claims for scenario {unknown[0]!r}; allowed: {', '.join(REPRODUCE_NAMES)}")
@@ -233,14 +264,26 @@ def reproduce(out, names=REPRODUCE_NAMES, *, meshcat=None, quick: bool = False, 
     reuse = {} if force else {n: s for n in names if (s := cached(out, n, keys[n], modes_of[n])) is not None}
     steps = {n: 1 if n in reuse else len(modes_of[n]) + 1 + (n in TABLE_II_SCENARIOS and not quick) for n in names}
     progress = Progress(sum(steps.values()) + (len(CRANE_SCENARIOS) if crane else 0), start)
+    for name in reuse:
+        progress(f"{name}: unchanged, reused (--force reruns it)")
+    tasks = [(name, (out, name, modes_of[name], quick)) for name in names if name not in reuse]
+    if crane:
+        tasks.append((CRANE_STUDY, (out, CRANE_STUDY, (), quick)))
+    finished = dict(reuse)
+
+    def store(name, stored):
+        if name != CRANE_STUDY:
+            write_json(out / name / KEY_FILE, dict(kind=KEY_KIND, **keys[name], **stored))  # last
+        finished[name] = stored
+
+    if meshcat is not None or jobs == 1 or len(tasks) < 2:
+        for name, args in tasks:
+            store(name, _task(*args, meshcat=meshcat, progress=progress))
+    else:
+        _run_on_workers(tasks, min(jobs, len(tasks)), progress, store)
     claims, runs, table_rows, dropped = [], [], [], []
     for name in names:
-        if name in reuse:
-            stored = reuse[name]
-            progress(f"{name}: unchanged, reused (--force reruns it)")
-        else:
-            stored = _run_and_judge(out, name, modes_of[name], meshcat=meshcat, progress=progress, quick=quick)
-            write_json(out / name / KEY_FILE, dict(kind=KEY_KIND, **keys[name], **stored))  # last
+        stored = finished[name]
         kept = [c for c in stored["claims"] if not (quick and c.get("full_duration"))]
         dropped += [f"{c['scenario']}: {c['claim']}" for c in stored["claims"] if quick and c.get("full_duration")]
         claims += kept
@@ -250,7 +293,7 @@ def reproduce(out, names=REPRODUCE_NAMES, *, meshcat=None, quick: bool = False, 
     if table_rows:
         write_table_ii(out, table_rows)
     if crane:
-        claims += crane_study(out / CRANE_STUDY, progress=progress)
+        claims += finished[CRANE_STUDY]["claims"]
     write_json(
         out / "claims.json",
         {
@@ -312,3 +355,84 @@ def _run_and_judge(out: Path, name: str, modes, *, meshcat, progress, quick) -> 
         table = row_to_json(table_ii_row_of(name, ctx.results["pfl_c"].scenario, ctx.results["pfl_c"], meshcat=meshcat))
         progress(f"Table II: {name} done")
     return dict(claims=claims, runs=runs, table_ii=table)
+
+
+# Local worker processes.
+
+# Longest first, so that two workers finish together (measured wall times of a full run, s).
+_TYPICAL_SECONDS = {
+    "experiment_known_load_thrusters": 80,
+    "crane": 75,
+    "experiment_unknown_load_thrusters": 72,
+    "experiment_known_load": 65,
+    "experiment_unknown_load": 65,
+    "uncertain": 65,
+    "case_a_estimated": 55,
+    "wind_heavy_load": 33,
+}
+
+
+def _task(out: Path, name: str, modes, quick: bool, *, meshcat=None, progress=print) -> dict:
+    """One unit of a reproduce: a scenario's runs and claims, or the crane study (its claims)."""
+    if name == CRANE_STUDY:
+        return dict(claims=crane_study(out / CRANE_STUDY, progress=progress), runs=[], table_ii=None)
+    return _run_and_judge(out, name, modes, meshcat=meshcat, progress=progress, quick=quick)
+
+
+_progress_queue = None  # a worker's channel to the parent's progress bar
+
+
+def _worker_init(progress_queue, parent_pid: int) -> None:
+    """A worker leaves Ctrl-C to the parent, ends with it, and reports progress through the queue."""
+    global _progress_queue
+    bind_to_parent(parent_pid)
+    _progress_queue = progress_queue
+
+
+def _worker_task(*args) -> dict:
+    return _task(*args, progress=_progress_queue.put)
+
+
+def _run_on_workers(tasks, jobs: int, progress, store) -> None:
+    """Runs `tasks` [(name, args of _task)] on `jobs` spawned worker processes, longest first,
+    relaying their progress lines, and `store(name, result)` as each finishes. A worker's
+    error is raised here (the other workers are stopped); so is a Ctrl-C."""
+    order = sorted(tasks, key=lambda task: -_TYPICAL_SECONDS.get(task[0], 20))
+    context = multiprocessing.get_context("spawn")
+    # One BLAS thread per worker: the workers are the parallelism.
+    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    os.environ.update({k: "1" for k in saved})
+    try:
+        with sigint_held() as caught:  # the workers (and the queue's helper) are born with SIGINT blocked
+            progress_queue = context.Queue()
+            pool = context.Pool(jobs, initializer=_worker_init, initargs=(progress_queue, os.getpid()))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    if caught:
+        pool.terminate()
+        raise KeyboardInterrupt
+    try:
+        pending = {name: pool.apply_async(_worker_task, args) for name, args in order}
+
+        def relay(timeout):
+            try:
+                progress(progress_queue.get(timeout=timeout))
+                while True:
+                    progress(progress_queue.get_nowait())
+            except queue_module.Empty:
+                pass
+
+        while pending:
+            relay(0.2)
+            for name in [n for n, result in pending.items() if result.ready()]:
+                result = pending.pop(name)
+                relay(0.05)  # its last lines first
+                store(name, result.get())
+        pool.close()
+        pool.join()
+    finally:
+        pool.terminate()

@@ -1,0 +1,131 @@
+"""`drake-pfl reproduce` on local worker processes: the same files as in one process, Ctrl-C
+and kill -9 on real processes leave no worker behind and no half-written scenario."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_pfl.studies.reproduce.run import default_jobs, reproduce
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+
+
+def drake_pfl_command():
+    script = Path(sys.executable).with_name("drake-pfl")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "drake_pfl.apps.cli"]
+
+
+def descendants(pid) -> list[int]:
+    """The processes below `pid` (from /proc)."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    found, frontier = [], [pid]
+    while frontier:
+        kids = [p for p, parent in parents.items() if parent in frontier]
+        found += kids
+        frontier = kids
+    return found
+
+
+def alive(pids, within=10.0) -> list[int]:
+    deadline = time.monotonic() + within
+    while (left := [p for p in pids if Path(f"/proc/{p}").exists()]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return left
+
+
+def start_reproduce(out):
+    """reproduce --quick of two scenarios on 2 workers, in its own process group; returns once
+    both workers run (and a first progress line is out)."""
+    proc = subprocess.Popen(
+        drake_pfl_command()
+        + ["reproduce", "--quick", "--only", "case_a", "non_equilibrium", "--jobs", "2", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 90.0
+    while len(workers := [p for p in descendants(proc.pid) if b"spawn_main" in cmdline(p)]) < 2:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    return proc, workers
+
+
+def cmdline(pid) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def test_jobs_rule_and_default():
+    assert default_jobs() >= 1
+    with pytest.raises(ValueError, match="jobs is 0; allowed values: a whole number of at least 1"):
+        reproduce("unused", ["planar_2dof"], jobs=0)
+
+
+def test_the_command_refuses_fewer_than_one_job(tmp_path):
+    proc = subprocess.run(
+        drake_pfl_command() + ["reproduce", "--jobs", "0", "--out", str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 1 and proc.stderr == "drake-pfl: error: --jobs must be at least 1, got 0\n"
+
+
+@needs_proc
+def test_ctrl_c_stops_the_workers_and_leaves_no_scenario_half_written(tmp_path):
+    out = tmp_path / "out"
+    proc, workers = start_reproduce(out)
+    start = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C at a terminal: to the workers too
+    stdout, stderr = proc.communicate(timeout=30)
+    assert time.monotonic() - start < 10.0
+    assert proc.returncode == 130 and stderr == "drake-pfl: interrupted\n", stderr
+    assert alive(workers) == []
+    # Nothing claims to be whole: no scenario's key.json (written last), no report.
+    assert not list(out.rglob("key.json")) and not (out / "claims.json").exists()
+
+
+@needs_proc
+def test_a_killed_reproduce_takes_its_workers_with_it(tmp_path):
+    proc, workers = start_reproduce(tmp_path / "out")
+    proc.kill()
+    proc.wait(timeout=10)
+    assert alive(workers) == []
+
+
+@pytest.mark.slow  # two quick reproduces of two scenarios: about 40 s
+def test_workers_write_what_one_process_writes(tmp_path):
+    names = ["planar_2dof", "case_a"]
+    reproduce(tmp_path / "one", names, quick=True, jobs=1)
+    reproduce(tmp_path / "two", names, quick=True, jobs=2)
+
+    def without_times(path):
+        data = json.loads(path.read_text())
+        for run in data["runs"]:
+            run.pop("wall_time_s")
+        return data
+
+    assert without_times(tmp_path / "one" / "claims.json") == without_times(tmp_path / "two" / "claims.json")
+    for name in names:
+        for file in ("poles.json", "pfl_c/summary.json"):
+            one = json.loads((tmp_path / "one" / name / file).read_text())
+            two = json.loads((tmp_path / "two" / name / file).read_text())
+            for d in (one, two):
+                d.pop("wall_time_s", None)
+            assert one == two, (name, file)

@@ -18,7 +18,12 @@ its load average before and after: absolute times depend on both, ratios much le
   own hold       plant + actuation + PflController(period=...) with no separate hold,
                  state, wrench and reference logged at the period (as the builder does),
                  without and with a per-step Python monitor like simulate()'s
-  per call       PflController.CalcWrench on the float path
+  per call       PflController.CalcWrench on the float path: the compiled kernel (numba) and
+                 the Python lean path it falls back to (its reference)
+  numba          simulate() with the compiled kernels against the same run with
+                 DRAKE_PFL_NO_NUMBA (Python float paths), in the same process; and the
+                 kernels' cold start in fresh processes: compiled from scratch (an empty
+                 numba cache) and loaded from the on-disk cache
 
 Then `max_step_size` equal to the controller period (the scenario default) against a
 hair above it, period * (1 + 1e-9), on the own-hold loop: step counts and the largest
@@ -31,7 +36,11 @@ estimator's cost per step, unless --no-estimated.
 import argparse
 import cProfile
 import io
+import os
 import pstats
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -133,6 +142,8 @@ def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period
     plant.SetPositions(plant_context, scenario.q0())
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(scenario.simulator, simulator)
+    if max_step_size is None and kind == "own_hold":  # as simulate() does (see below)
+        max_step_size = scenario.simulator.max_step_size * (1 + MAX_STEP_HAIR)
     if max_step_size is not None:
         simulator.get_mutable_integrator().set_maximum_step_size(max_step_size)
     if monitor:  # like simulate()'s: a Python callback at every step, a check every 10 ms
@@ -172,15 +183,66 @@ def run_simulate(scenario):
     return result.wall_time_s, time.process_time() - start - overhead
 
 
-def controller_cost_us(scenario, calls=5000) -> float:
-    """CPU time [us] of one PflController.CalcWrench call (the float path)."""
+def controller_cost_us(scenario, calls=5000, *, python=False) -> float:
+    """CPU time [us] of one PflController.CalcWrench call (the float path: the compiled kernel,
+    or with `python` the Python lean path it falls back to)."""
     controller = PflController(scenario.model, scenario.controller)
+    if not python:
+        controller.use_compiled_kernel()  # (a run takes it up after COMPILE_AFTER_CALLS samples)
+    calc = controller._calc_wrench_python if python else controller.CalcWrench
     x = np.concatenate((scenario.q0(), np.full(scenario.num_joints, 0.1)))
     x_ref = scenario.x_ref()
+    calc(x, x_ref)  # compiles (or loads) the kernel
     start = time.process_time()
     for _ in range(calls):
-        controller.CalcWrench(x, x_ref)
+        calc(x, x_ref)
     return (time.process_time() - start) / calls * 1e6
+
+
+def without_numba(fn):
+    """fn() with the Python float paths (DRAKE_PFL_NO_NUMBA, kernels forgotten and restored)."""
+    from drake_pfl.systems import pfl_controller, thrusters
+
+    saved = {module: dict(module._COMPILED) for module in (pfl_controller, thrusters)}
+    os.environ["DRAKE_PFL_NO_NUMBA"] = "1"
+    try:
+        for module in saved:
+            module._COMPILED.clear()
+        return fn()
+    finally:
+        del os.environ["DRAKE_PFL_NO_NUMBA"]
+        for module, compiled in saved.items():
+            module._COMPILED.clear()
+            module._COMPILED.update(compiled)
+
+
+COLD_START = """
+import time
+start = time.perf_counter()
+import numpy as np
+from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
+from drake_pfl.systems.thrusters import ThrustAllocation, four_thrusters
+imported = time.perf_counter()
+controller = PflController("suspended_platform", PflControllerParams())
+allocation = ThrustAllocation("suspended_platform", four_thrusters())
+controller.use_compiled_kernel()
+allocation.use_compiled_kernel()
+built = time.perf_counter()
+x = np.full(10, 0.1)
+controller.CalcWrench(x, np.zeros(10))
+allocation.CalcThrustCommand(np.ones(3), x)
+print(imported - start, built - imported, time.perf_counter() - built)
+"""
+
+
+def cold_start_s(cache_dir: str, *, numba: bool = True) -> tuple[float, float, float]:
+    """(import, construction, first calls) [s] of a fresh process with numba's cache in
+    `cache_dir` (empty: the kernels are compiled; filled: they are loaded), or without numba."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    if not numba:
+        env["DRAKE_PFL_NO_NUMBA"] = "1"
+    out = subprocess.run([sys.executable, "-c", COLD_START], env=env, capture_output=True, text=True, check=True)
+    return tuple(float(v) for v in out.stdout.split())
 
 
 def estimator_cost_us(scenario, calls=300) -> tuple[float, float]:
@@ -240,6 +302,7 @@ def main():
     scenario = load_scenario(CASE_A)
     if args.duration is not None:
         scenario.duration = args.duration
+    controller_cost_us(scenario, calls=1)  # numba's import and the kernel's load, once per process
     T = scenario.duration
     period = 1.0 / scenario.controller.rate_hz
     print(f"machine: {machine()}; load average {load_average()}")
@@ -253,6 +316,7 @@ def main():
         "floor: + actuation + C++ ZOH 1 kHz": lambda: run(scenario, "zoh")[0],
         "floor: + actuation + trivial Python 1 kHz": lambda: run(scenario, "python")[0],
         "closed loop, simulate()": lambda: run_simulate(scenario),
+        "closed loop, simulate(), no numba": lambda: without_numba(lambda: run_simulate(scenario)),
         "closed loop, own hold": lambda: run(scenario, "own_hold")[0],
         "closed loop, own hold + monitor": lambda: run(scenario, "own_hold", monitor=True)[0],
     }
@@ -265,12 +329,22 @@ def main():
     for name, (wall, cpu) in best.items():
         print(f"  {name:44s} {wall:8.3f} {wall / baseline[0]:8.2f} {cpu:8.3f} {cpu / baseline[1]:8.2f}")
     print("  (CPU: this process's time, the figure to trust on a loaded machine)")
-    per_call = min(controller_cost_us(scenario) for _ in range(args.repeats))
-    print(
-        f"  controller CalcWrench (float path): {per_call:.1f} us CPU per call = "
-        f"{per_call * 1e-6 * T * scenario.controller.rate_hz / baseline[1]:.2f} x the plant alone's "
-        f"CPU time over {T:g} s"
-    )
+    for label, python in (("compiled kernel", False), ("Python lean path", True)):
+        per_call = min(controller_cost_us(scenario, python=python) for _ in range(args.repeats))
+        print(
+            f"  controller CalcWrench, {label}: {per_call:.1f} us CPU per call = "
+            f"{per_call * 1e-6 * T * scenario.controller.rate_hz / baseline[1]:.2f} x the plant alone's "
+            f"CPU time over {T:g} s"
+        )
+    with tempfile.TemporaryDirectory() as cache:
+        starts = {
+            "compiled": cold_start_s(cache),
+            "from the cache": cold_start_s(cache),
+            "no numba": cold_start_s(cache, numba=False),
+        }
+    print("  cold start of a fresh process: import, construction + numba's import, first calls [s]:")
+    for label, (imported, built, first) in starts.items():
+        print(f"    {label:15s} {imported:6.2f} {built:6.2f} {first:6.2f}")
     for name in ("closed loop, own hold", "closed loop, simulate()"):
         ratio = best[name][1] / baseline[1]
         print(f"  target <= 2.0 x the plant alone (CPU): {name}: {ratio:.2f}, {'met' if ratio <= 2.0 else 'NOT met'}")

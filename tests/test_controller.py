@@ -367,7 +367,8 @@ def test_compiled_kernel_equals_the_python_lean_path(mode, compensation):
     if pfl_controller.compiled_kernel_3_2() is None:
         pytest.skip("numba not installed")
     controller = PflController("suspended_platform", PflControllerParams(mode=mode, compensation=compensation))
-    assert controller.evaluates_compiled()
+    assert not controller.evaluates_compiled()  # short runs stay in Python
+    assert controller.use_compiled_kernel() and controller.evaluates_compiled()
     worst = 0.0
     for x, x_ref in random_states(5, 500, seed=5 + len(mode) + compensation):
         x[2] = x[2] * 3.0  # yaw errors beyond pi: wrapped
@@ -383,11 +384,25 @@ def test_without_numba_the_lean_path_stays_in_python(monkeypatch):
     monkeypatch.setattr(pfl_controller, "_COMPILED", {})
     monkeypatch.setenv("DRAKE_PFL_NO_NUMBA", "1")
     controller = PflController("suspended_platform", PflControllerParams())
-    assert controller.evaluates_lean() and not controller.evaluates_compiled()
+    assert controller.evaluates_lean() and not controller.use_compiled_kernel()
     ad = controller.ToAutoDiffXd()
     for x, x_ref in random_states(5, 20, seed=21):
         expected = autodiff_values(ad, x, x_ref)
         assert np.abs(controller.CalcWrench(x, x_ref) - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+def test_compiled_kernel_is_taken_up_after_the_warm_up_calls(monkeypatch):
+    from drake_pfl.systems import pfl_controller
+
+    if pfl_controller.compiled_kernel_3_2() is None:
+        pytest.skip("numba not installed")
+    monkeypatch.setattr(pfl_controller, "COMPILE_AFTER_CALLS", 3)
+    controller = PflController("suspended_platform", PflControllerParams())
+    reference = PflController("suspended_platform", PflControllerParams())
+    for k, (x, x_ref) in enumerate(random_states(5, 6, seed=2)):
+        assert controller.evaluates_compiled() == (k >= 3)
+        np.testing.assert_array_equal(controller.CalcWrench(x, x_ref), reference._calc_wrench_python(x, x_ref))
+    assert not PflController("planar_double_pendulum", PflControllerParams()).use_compiled_kernel()
 
 
 # The built-in hold.

@@ -316,7 +316,8 @@ def test_compiled_allocation_equals_the_python_float_path(min_thrust, monkeypatc
         pytest.skip("numba not installed")
     config = four_thrusters(min_thrust=min_thrust)
     allocation = ThrustAllocation(MECHANISM.name, config)
-    assert allocation.evaluates_compiled()
+    assert not allocation.evaluates_compiled()  # short runs stay in Python
+    assert allocation.use_compiled_kernel() and allocation.evaluates_compiled()
     allocator = ThrustAllocator(config)
     rng = np.random.default_rng(8)
     wrenches = [allocator.B @ rng.uniform(min_thrust, config.max_thrust, 4) for _ in range(200)]
@@ -330,7 +331,13 @@ def test_compiled_allocation_equals_the_python_float_path(min_thrust, monkeypatc
         assert f.min() >= config.min_thrust and f.max() <= config.max_thrust
     monkeypatch.setattr(thrusters, "_COMPILED", {})
     monkeypatch.setenv("DRAKE_PFL_NO_NUMBA", "1")
-    assert not ThrustAllocation(MECHANISM.name, config).evaluates_compiled()
+    assert not ThrustAllocation(MECHANISM.name, config).use_compiled_kernel()
+    monkeypatch.undo()
+    monkeypatch.setattr(thrusters, "COMPILE_AFTER_CALLS", 2)
+    allocation = ThrustAllocation(MECHANISM.name, config)
+    for k in range(4):
+        assert allocation.evaluates_compiled() == (k >= 2)
+        allocation.CalcThrustCommand(wrenches[k], np.zeros(10))
 
 
 # Motors and the diagram.

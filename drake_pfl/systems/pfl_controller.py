@@ -168,8 +168,8 @@ def _norm1_3(A):
 # form, the state error and the PD terms, for the common case only: it reports `ok` = False
 # (then the Python path decides, refuses or acts exactly as before) when an input or the wrench
 # is not finite or either condition figure (the bound for Lambda_y^-1) is above the threshold.
-# Compiled on the first call and cached on disk (docs/performance.md: about 2-4 s once, 0.3 s
-# from the cache; 15 % of a 30 s case A run saved).
+# Compiled when first taken up and cached on disk (docs/performance.md: several seconds once,
+# about 1 s per process from the cache with numba's import; 15 % of a 30 s case A run saved).
 def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):  # pragma: no cover (compiled)
     e0, e1, e2, e3, e4 = x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3], x[4] - x_ref[4]
     e5, e6, e7, e8, e9 = x[5] - x_ref[5], x[6] - x_ref[6], x[7] - x_ref[7], x[8] - x_ref[8], x[9] - x_ref[9]
@@ -279,6 +279,10 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
 
 
 _COMPILED = {}  # "3_2": the compiled _kernel_3_2, or None without numba
+# Calls of the Python lean path before a controller takes up the compiled kernel: numba's import
+# and the kernel's load from its cache cost about 1 s once per process (a compile from scratch
+# several seconds, once per installation), which 2 s of simulated time would not win back.
+COMPILE_AFTER_CALLS = 2000
 
 
 def compiled_kernel_3_2():
@@ -559,23 +563,31 @@ def PflController_(T):
             self._jacobian_fit = _fit_output_jacobian(plant, self._wrench_jacobian, self._mechanism, ny)
             self._lean_kernel = {(3, 2): self._lean_3_2, (1, 1): self._lean_1_1}[(ny, self._nc)]
             # The compiled kernel (3, 2) needs the fitted J_y(q_j) and the state error's yaw
-            # wraps among the positions.
+            # wraps among the positions. It is taken up after COMPILE_AFTER_CALLS calls (a short
+            # run never pays numba's import and the kernel's load), or by `use_compiled_kernel`.
             self._compiled = None
             fit = self._jacobian_fit
-            if (
-                (ny, self._nc) == (3, 2)
+            self._compile_countdown = (
+                COMPILE_AFTER_CALLS
+                if (ny, self._nc) == (3, 2)
                 and fit is not None
                 and fit[0] is not None
                 and all(i < n for i in self._wrap_list)
-            ):
+                else None
+            )
+
+        def use_compiled_kernel(self) -> bool:
+            """Takes up the compiled kernel now (numba: compiled, or loaded from its cache) if
+            this controller can use one; True if it does (see `evaluates_compiled`)."""
+            if self._lean and self._compile_countdown is not None:
+                self._compile_countdown = None
                 kernel = compiled_kernel_3_2()
                 if kernel is not None:
-                    position, A, varying = fit
+                    position, A, varying = self._jacobian_fit
                     jacobian = np.zeros((3, 9))
                     jacobian[0] = A
                     for k, b, d in varying:
                         jacobian[1, k], jacobian[2, k] = b, d
-                    self._compiled = kernel
                     self._compiled_args = (
                         position,
                         jacobian,
@@ -584,7 +596,9 @@ def PflController_(T):
                         self._coupling,
                         float(self._max_cond),
                     )
-                    self._zeros_h = np.zeros(n)
+                    self._zeros_h = np.zeros(self._n)
+                    self._compiled = kernel
+            return self.evaluates_compiled()
 
         def output_jacobian(self, x) -> list[float]:
             """J_y (n_y x n_y, row-major Python floats) at the state x, as the lean path uses
@@ -616,7 +630,8 @@ def PflController_(T):
             return [value for r in self._jacobian_rows for value in J[r][:ny]]
 
         def evaluates_compiled(self) -> bool:
-            """True if the lean path runs the compiled kernel (numba) in the common case."""
+            """True if the lean path runs the compiled kernel (numba) in the common case (from
+            the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""
             return self._lean and self._compiled is not None
 
         def _calc_wrench_compiled(self, x, x_ref, a_W=None):
@@ -646,6 +661,10 @@ def PflController_(T):
         def _calc_wrench_lean(self, x, x_ref, a_W=None):
             if self._compiled is not None:
                 return self._calc_wrench_compiled(x, x_ref, a_W)
+            if self._compile_countdown is not None:
+                self._compile_countdown -= 1
+                if self._compile_countdown <= 0 and self.use_compiled_kernel():
+                    return self._calc_wrench_compiled(x, x_ref, a_W)
             return self._calc_wrench_python(x, x_ref, a_W)
 
         def _calc_wrench_python(self, x, x_ref, a_W=None):

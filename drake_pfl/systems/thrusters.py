@@ -198,7 +198,7 @@ def _zero_wrench_margin(B, f_min, f_max) -> float:
 
 # The four-thruster closed form with the yaw rotation, compiled (numba, when installed): the
 # operations of `ThrustAllocation._thrust_command_floats` and `ThrustAllocator.closed_form_floats`
-# (with `_largest_scale`) in the same order, so the same floats. Compiled on the first call and
+# (with `_largest_scale`) in the same order, so the same floats. Compiled when first taken up and
 # cached on disk (docs/performance.md).
 def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max):  # pragma: no cover
     c, s = math.cos(angle), math.sin(angle)
@@ -248,6 +248,9 @@ def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, 
 
 
 _COMPILED = {}
+# Calls of the Python float path before an allocation takes up the compiled kernel (a short run
+# never pays numba's import and the kernel's load; docs/performance.md).
+COMPILE_AFTER_CALLS = 2000
 
 
 def compiled_closed_form():
@@ -584,20 +587,14 @@ def ThrustAllocation_(T):
             if self._yaw is not None and self._yaw.position is None:
                 self._cos_sin_constant = (math.cos(self._yaw.offset), math.sin(self._yaw.offset))
             self._components = tuple(_PLANAR_INDEX[c] for c in mechanism.wrench_components)
-            # The compiled float path: the closed form, [Fx, Fy, tau_z] in order, R_PC in closed form.
+            # The compiled float path (the closed form, [Fx, Fy, tau_z] in order, R_PC in closed
+            # form), taken up after COMPILE_AFTER_CALLS calls or by `use_compiled_kernel`.
             self._compiled = None
-            allocator = self._allocator
-            if self._yaw is not None and allocator.has_closed_form and self._components == (0, 1, 2):
-                self._compiled = compiled_closed_form()
-                self._compiled_args = (
-                    np.array(allocator._Q),
-                    np.array(allocator._low),
-                    np.array(allocator._high),
-                    np.array(allocator._n),
-                    *allocator._tau_limits,
-                    allocator.f_min,
-                    allocator.f_max,
-                )
+            self._compile_countdown = (
+                COMPILE_AFTER_CALLS
+                if self._yaw is not None and self._allocator.has_closed_form and self._components == (0, 1, 2)
+                else None
+            )
             n, nu, N = self._plant.num_positions(), mechanism.num_outputs, config.count
             self._n = n
             self._wrench_port = self.DeclareVectorInputPort("wrench", nu)
@@ -686,11 +683,35 @@ def ThrustAllocation_(T):
             return f_value + self._allocator.linear_map(f_value) @ (u_P - u_P_value)
 
         def evaluates_compiled(self) -> bool:
-            """True if the float path of the thrust command runs the compiled kernel (numba)."""
+            """True if the float path of the thrust command runs the compiled kernel (numba)
+            (from the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""
             return self._compiled is not None
+
+        def use_compiled_kernel(self) -> bool:
+            """Takes up the compiled kernel now if this allocation can use one; True if it does."""
+            if self._compile_countdown is not None:
+                self._compile_countdown = None
+                kernel = compiled_closed_form()
+                if kernel is not None:
+                    allocator = self._allocator
+                    self._compiled_args = (
+                        np.array(allocator._Q),
+                        np.array(allocator._low),
+                        np.array(allocator._high),
+                        np.array(allocator._n),
+                        *allocator._tau_limits,
+                        allocator.f_min,
+                        allocator.f_max,
+                    )
+                    self._compiled = kernel
+            return self.evaluates_compiled()
 
         def _thrust_command_floats(self, u, x):
             """CalcThrustCommand's float path for float arrays u and x."""
+            if self._compiled is None and self._compile_countdown is not None:
+                self._compile_countdown -= 1
+                if self._compile_countdown <= 0:
+                    self.use_compiled_kernel()
             if self._compiled is not None:
                 yaw = self._yaw
                 angle = yaw.offset if yaw.position is None else yaw.offset + yaw.sign * x.item(yaw.position)

@@ -8,19 +8,22 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               ideal actuation (diagrams/case_a.yaml) and with the four thrusters
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
-              shared machine the CPU time of the process is the steadier figure). Also the
+              shared machine the CPU time of the process is the steadier figure). The same
+              thruster loop without the motor lag (time_constant 0): what its states cost. Also the
               thruster loop with the same loggers but `u_realized` (CPU time): what logging
               the port costs against computing it after the run (`realized_wrench`).
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
               on feasible and on infeasible wrenches (scaled by the documented priority);
-              the `ThrustAllocation` system's `CalcThrustCommand` and `CalcRealizedWrench`
-              (R_PC from the yaw included) on the float path. Best of 5 rounds of `--calls`
+              the `ThrustAllocation` system's `CalcThrustCommand` (compiled kernel, and the
+              Python float path it replaces) and `CalcRealizedWrench` (R_PC from the yaw
+              included) on the float path. Best of 5 rounds of `--calls`
               calls (fewer for the QP), in microseconds per call.
 
 docs/thrusters.md quotes the figures.
 """
 
 import argparse
+import copy
 import time
 
 import numpy as np
@@ -33,6 +36,7 @@ from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import simulate
+from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
 from drake_pfl.systems.thrusters import ThrustAllocation, ThrustAllocator, eight_thrusters, four_thrusters
 
 
@@ -72,14 +76,22 @@ def allocation_figures(calls: int) -> list[tuple[str, float]]:
     system = ThrustAllocation(mechanism.name, four_thrusters())
     rng = np.random.default_rng(3)
     states = [np.concatenate((rng.uniform(-1.0, 1.0, 5), np.zeros(5))) for _ in range(calls)]
-    u = wrenches(four, calls, feasible=False, seed=4)
-    pairs = list(zip(u, states))
-    rows.append(
-        (
-            "ThrustAllocation.CalcThrustCommand (R_PC + allocation)",
-            per_call_us(lambda p: system.CalcThrustCommand(*p), pairs),
+    system.use_compiled_kernel()  # (a run takes it up after COMPILE_AFTER_CALLS samples)
+    for label, feasible in (("feasible", True), ("infeasible", False)):
+        u = wrenches(four, calls, feasible=feasible, seed=4)
+        pairs = list(zip(u, states))
+        rows.append(
+            (
+                f"ThrustAllocation.CalcThrustCommand (compiled), {label}",
+                per_call_us(lambda p: system.CalcThrustCommand(*p), pairs),
+            )
         )
-    )
+        rows.append(
+            (
+                f"ThrustAllocation.CalcThrustCommand (Python), {label}",
+                per_call_us(lambda p: system._thrust_command_python(*p), pairs),
+            )
+        )
     f = [four.solve(ui) for ui in u]
     pairs = list(zip(f, states))
     rows.append(("ThrustAllocation.CalcRealizedWrench", per_call_us(lambda p: system.CalcRealizedWrench(*p), pairs)))
@@ -107,6 +119,13 @@ def _without_u_realized_log(scenario, duration: float) -> float:
 def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]]:
     """(wall, CPU) seconds, best of `repeats`, per configuration."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
+    no_lag = copy.deepcopy(scenarios["case_a_thrusters"])
+    no_lag.thrusters.time_constant = 0.0  # what the motor lag's four states cost
+    scenarios["case_a_thrusters, no motor lag"] = no_lag
+    # numba's import and the kernels' load, once per process (runs take them up after
+    # COMPILE_AFTER_CALLS samples).
+    PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
+    ThrustAllocation("suspended_platform", four_thrusters()).use_compiled_kernel()
     best = {name: (np.inf, np.inf) for name in (*scenarios, "no_u_realized_log")}
     for _ in range(repeats):
         for name, scenario in scenarios.items():
@@ -139,11 +158,17 @@ def main(argv=None) -> None:
         thr = f"{thrusters:7.2f} s | {thrusters_cpu:6.2f} s  ({thrusters / per_s:.3f} s wall per s)"
         print(f"  case_a_thrusters           {thr}")
         print(f"  ratio thrusters / ideal    {thrusters / ideal:7.2f}   | {thrusters_cpu / ideal_cpu:6.2f}")
+        lag_wall, lag_cpu = best["case_a_thrusters, no motor lag"]
+        print(
+            f"  case_a_thrusters, no motor lag {lag_wall:7.2f} s | {lag_cpu:6.2f} s  "
+            f"({lag_cpu / ideal_cpu:.2f} x ideal: the lag's four states cost "
+            f"{1e6 * (thrusters_cpu - lag_cpu) / (per_s * 1000):.0f} us per 1 ms sample)"
+        )
         no_log = best["no_u_realized_log"][1]
         print(f"  case_a_thrusters without the u_realized log (CPU): {no_log:.2f} s, {no_log / ideal_cpu:.2f} x ideal")
     print("\nper call [us], best of 5 rounds:")
     for label, us in allocation_figures(args.calls):
-        print(f"  {label:<56s} {us:8.1f}")
+        print(f"  {label:<60s} {us:8.1f}")
     print(f"\nload average after: {load_average()}")
 
 

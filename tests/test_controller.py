@@ -405,6 +405,30 @@ def test_compiled_kernel_is_taken_up_after_the_warm_up_calls(monkeypatch):
     assert not PflController("planar_double_pendulum", PflControllerParams()).use_compiled_kernel()
 
 
+def test_a_kernel_that_fails_to_compile_leaves_the_python_path(monkeypatch):
+    from drake_pfl.systems import pfl_controller
+
+    numba = pytest.importorskip("numba")
+
+    def broken(*args, **kwargs):
+        def decorate(fn):
+            def fail(*a):
+                raise RuntimeError("cannot cache function: no locator available")
+
+            return fail
+
+        return decorate
+
+    monkeypatch.setattr(pfl_controller, "_COMPILED", {})
+    monkeypatch.setattr(numba, "njit", broken)
+    with pytest.warns(UserWarning, match="compiled kernel is not available .*no locator"):
+        assert pfl_controller.compiled_kernel_3_2() is None
+    controller = PflController("suspended_platform", PflControllerParams())
+    assert not controller.use_compiled_kernel()
+    x, x_ref = next(random_states(5, 1, seed=1))
+    np.testing.assert_array_equal(controller.CalcWrench(x, x_ref), controller._calc_wrench_python(x, x_ref))
+
+
 # The built-in hold.
 def build_held_loop(scenario, *, own_hold: bool):
     """plant + actuation + controller(period), or the same with the controller unheld

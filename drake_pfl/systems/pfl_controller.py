@@ -43,6 +43,7 @@ import copy
 import dataclasses
 import math
 import os
+import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -297,6 +298,15 @@ def compiled_kernel_3_2():
                 numba = None
             if numba is not None:
                 kernel = numba.njit(cache=True, nogil=True)(_kernel_3_2)
+                try:  # compiles (or loads) it for the argument types of the lean path
+                    M = np.asfortranarray(np.eye(5))  # CalcMassMatrix's layout
+                    x, gains, wrap = np.zeros(10), np.ones(10), np.zeros(1, dtype=np.int64)
+                    kernel(M, np.zeros(5), x, x, 0.0, np.zeros((3, 9)), gains, wrap, True, 1.0)
+                except Exception as e:  # e.g. no writable cache: stay in Python
+                    warnings.warn(
+                        f"PflController: the compiled kernel is not available ({e}); using Python", stacklevel=2
+                    )
+                    kernel = None
         _COMPILED["3_2"] = kernel
     return _COMPILED["3_2"]
 

@@ -41,6 +41,7 @@ import dataclasses
 import math
 import operator
 import os
+import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -265,6 +266,13 @@ def compiled_closed_form():
                 numba = None
             if numba is not None:
                 kernel = numba.njit(cache=True)(_closed_form_kernel)
+                try:  # compiles (or loads) it for the argument types of the float path
+                    kernel(np.zeros(3), 0.0, np.zeros((4, 3)), np.zeros(4), np.ones(4), np.ones(4), -1.0, 1.0, 0.0, 1.0)
+                except Exception as e:  # e.g. no writable cache: stay in Python
+                    warnings.warn(
+                        f"ThrustAllocation: the compiled kernel is not available ({e}); using Python", stacklevel=2
+                    )
+                    kernel = None
         _COMPILED["closed_form"] = kernel
     return _COMPILED["closed_form"]
 

@@ -28,10 +28,17 @@ Two evaluations of the same law (tests/test_controller.py holds them equal):
       lambda_c G  = -P [I 0]^T,
   and substituting these and M^-1 h (h = C qdot + g) into eq:qa_ref, eq:qa_ref_bar and
   u:proposed (see `_lean_3_2`) leaves only 2 x 2 and 3 x 3 inverses (closed form) and
-  products, in plain Python floats, after one CalcMassMatrix, one Jacobian and one
-  inverse-dynamics pass for h. Block sizes other than (n_y, n_c) = (3, 2) and (1, 1), or
-  a J_u acting on passive joints, take the expression path. The two condition numbers
-  are the same 1-norm ones, ||A||_1 ||A^-1||_1, of the same matrices.
+  products, in plain Python floats, after one CalcMassMatrix and one inverse-dynamics pass
+  for h; J_y comes from a closed form in one joint angle fitted and verified against the
+  plant at construction (`_fit_output_jacobian`; the plant's Jacobian when none fits).
+  Block sizes other than (n_y, n_c) = (3, 2) and (1, 1), or a J_u acting on passive
+  joints, take the expression path. The two condition numbers are the same 1-norm ones,
+  ||A||_1 ||A^-1||_1, of the same matrices (that of Lambda_y^-1 first bounded, and computed
+  exactly only when the bound does not clear the threshold: the same decisions).
+- The compiled kernel (numba, `_kernel_3_2`): the lean path's arithmetic for (3, 2), the
+  same operations in the same order, taken up after COMPILE_AFTER_CALLS calls; whenever
+  it cannot vouch for its wrench (a refusal, a non-finite value) the Python lean path
+  decides. Tests hold all three paths equal; docs/performance.md has the timings.
 
 With `period`, the controller holds its wrench: u is its discrete state, updated every
 `period` seconds (offset 0, initially zero) from the inputs at that instant, and the

@@ -27,6 +27,9 @@ the scale); any other set a QP (Drake MathematicalProgram, Clarabel). On float, 
 closed form Rz(offset + sign q_yaw) that `find_yaw_map` fits and verifies against the nominal
 plant's kinematics (frames by name; for the suspended platform Rz(pi/2 - q3), for the planar
 mechanism the constant Rz(pi/2)); without one, and on AutoDiffXd, the plant's kinematics.
+The float path of the four-thruster closed form with that rotation is compiled (numba,
+`_closed_form_kernel`, the same operations in the same order) after COMPILE_AFTER_CALLS calls;
+the Python path stays its reference (docs/performance.md).
 
 Everything after the allocation is a Drake C++ primitive (FirstOrderLowPassFilter,
 Saturation, Propeller); the allocation is a TemplateSystem over float and AutoDiffXd, so

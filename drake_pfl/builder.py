@@ -197,7 +197,7 @@ def AddCrane(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario)
 def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
     """The poles of the continuous closed loop of a crane scenario (Drake's `Linearize` of
     `MakeSuspendedPlatformDiagram(scenario, loop="continuous")`), unshaped, about the trolley at
-    rest at its start and the chain at rest at q = 0: the chain's, the drive's (two per axis,
+    rest at its start and the chain at rest on the set point: the chain's, the drive's (two per axis,
     near -2 pi bandwidth_hz), the motors' with thrusters, and the drive PidController's two
     integrator states (at 0: ki = 0); sorted by real part. The move is delayed past t = 0, so
     the command (and the feed-forward) is at rest there."""
@@ -212,7 +212,9 @@ def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
         shaping=InputShaping(),
         trolley_move=dataclasses.replace(move, start_time=max(move.start_time, 1.0)),
         duration=max(scenario.duration, move.start_time + 1.0),
-        initial_state=dataclasses.replace(scenario.initial_state, q=None, v=None),
+        # At rest on the set point (q3 may be nonzero; the plumb set point of no acceleration
+        # is the set point itself), where the closed loop is in equilibrium.
+        initial_state=dataclasses.replace(scenario.initial_state, q=scenario.reference.q, v=None),
     )
     diagram = MakeSuspendedPlatformDiagram(at_rest, loop="continuous")
     context = CreateScenarioContext(diagram, at_rest)
@@ -225,10 +227,14 @@ def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
 
 def CraneClosedLoopModes(scenario: Scenario) -> list[SwingMode]:
     """The oscillatory modes of the crane scenario's closed loop (`CraneClosedLoopPoles`),
-    lowest first: what a shaper with shaping.modes: closed_loop is designed for."""
-    if scenario.actuation == "none":
-        raise ValueError("shaping.modes: closed_loop needs the platform on (actuation: ideal or thrusters)")
-    modes = oscillatory_modes(CraneClosedLoopPoles(scenario))
+    lowest first: what a shaper with shaping.modes: closed_loop is designed for (the scenario
+    check asks for the platform on). An unstable closed loop is refused: no shaper helps it."""
+    poles = CraneClosedLoopPoles(scenario)
+    if poles.real.max() > 1e-9:
+        raise ValueError(
+            f"shaping.modes: closed_loop: the closed loop is unstable (a pole at {poles[np.argmax(poles.real)]:.4g})"
+        )
+    modes = oscillatory_modes(poles)
     if not modes:
         raise ValueError("shaping.modes: closed_loop: the closed loop has no oscillatory mode to shape for")
     return modes
@@ -276,7 +282,7 @@ def AddReference(builder: DiagramBuilder, scenario: Scenario, crane: CranePorts 
     position's cubic Hermite interpolation and its derivative (q_ref, v_ref); with a crane whose
     acceleration the controller knows (crane.feed_forward and crane.hold_plumb), the set point
     that holds the load plumb under the commanded acceleration (`plumb_reference`)."""
-    if crane is not None and scenario.crane.feed_forward and scenario.crane.hold_plumb:
+    if crane is not None and scenario.crane.holds_plumb(scenario.actuation):
         model = make_plant(scenario.mechanism)  # the controller's nominal model
         blend = scenario.crane.plumb_blend_time
         trajectory = plumb_reference(

@@ -187,7 +187,7 @@ class Scenario:
                 self.shaping.modes != "closed_loop" or self.shaping.kind == "none" or self.actuation != "none",
                 "is closed_loop, which needs the platform on (actuation: ideal or thrusters)",
             )
-            if self.crane.feed_forward and self.crane.hold_plumb:
+            if self.crane.holds_plumb(self.actuation):
                 # The plumb set point replaces q1, q2, q4, q5 of the scenario's (docs/crane.md section 7).
                 q_ref = _or_zeros(self.reference.q, n)
                 moved = [j for j, value in zip(mech.joints, q_ref) if value != 0.0 and j in PLUMB_JOINTS]

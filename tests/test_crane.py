@@ -724,6 +724,10 @@ def test_shipped_crane_scenarios_are_the_six_cases_ideal_and_on_the_thrusters():
             r"'reference\.q' must be zero on q1, q2, q4, q5 with crane\.hold_plumb .* nonzero on q2",
         ),
         ("crane: {plumb_blend_time: 0.0}\ntrolley_move: {goal: [5.0, 0.0]}\n", r"'crane\.plumb_blend_time' must be"),
+        (
+            "crane: {}\ntrolley_move: {goal: [5.0, 0.0]}\nshaping: {kind: zv_two_modes, modes: closed_loop}\n",
+            r"'shaping\.kind' is 'zv_two_modes'; allowed values with modes: closed_loop: none, zv, zvd",
+        ),
     ],
 )
 def test_bad_crane_fields_give_one_line_naming_the_field(tmp_path, text, match):
@@ -781,7 +785,7 @@ def test_closed_loop_shaper_is_designed_from_the_closed_loops_oscillatory_poles(
     """shaping.modes: closed_loop designs the shaper for the oscillatory poles of the scenario's
     own closed loop (Drake's Linearize, `crane_poles`): for PFL-C one mode (x and y alike), about
     0.477 Hz with damping ratio 0.198. The ZV shaper for it leaves that mode no residual; the
-    passive two-mode shaper leaves it 0.18 of its unshaped amplitude."""
+    passive two-mode shaper leaves it more than 0.1 of its unshaped amplitude (0.18 measured)."""
     from drake_pfl.builder import CraneClosedLoopModes
 
     s = load_scenario("crane_closed_loop_shaped_pfl_c")
@@ -802,10 +806,25 @@ def test_closed_loop_shaper_is_designed_from_the_closed_loops_oscillatory_poles(
     ]
 
 
+def test_closed_loop_modes_with_a_yaw_set_point():
+    """Linearized at rest on the set point: a yaw set point q3 = 0.5 gives the same mode as
+    q3 = 0 (the chain's dynamics do not depend on the yaw)."""
+    from drake_pfl.builder import CraneClosedLoopModes
+    from drake_pfl.scenario import JointState
+
+    s = load_scenario("crane_closed_loop_shaped_pfl_c")
+    (mode,) = CraneClosedLoopModes(s)
+    yawed = dataclasses.replace(s, reference=JointState(q=[0.0, 0.0, 0.5, 0.0, 0.0]))
+    (mode_yawed,) = CraneClosedLoopModes(yawed)
+    assert mode_yawed.frequency_hz == pytest.approx(mode.frequency_hz, rel=1e-9)
+    assert mode_yawed.damping_ratio == pytest.approx(mode.damping_ratio, rel=1e-9)
+
+
 def test_a_shaper_for_the_closed_loop_leaves_pfl_c_a_smaller_residual_than_one_for_the_passive_chain():
     """PFL-C not told the acceleration, the 5 m move, residual over 5 s after the stop: the ZV
-    shaper of the closed loop's mode leaves 9.6 mm, the passive chain's two-mode ZV 45 mm, no
-    shaping 223 mm (docs/crane.md section 8)."""
+    shaper of the closed loop's mode leaves less than 0.35 of what the passive chain's two-mode
+    ZV leaves, which leaves less than 0.35 of no shaping (measured 9.6, 45 and 223 mm;
+    docs/crane.md section 8)."""
     base = load_scenario("crane_closed_loop_shaped_pfl_c")
     residual = {}
     for kind, modes in (("zv", "closed_loop"), ("zv_two_modes", "passive"), ("none", "passive")):

@@ -1,5 +1,6 @@
-"""`drake-pfl reproduce` on local worker processes: the same files as in one process, Ctrl-C
-and kill -9 on real processes leave no worker behind and no half-written scenario."""
+"""`drake-pfl reproduce` on local worker processes: the same claims, poles and summaries as in
+one process; Ctrl-C, kill -9 of the command and a worker killed, on real processes, leave no
+worker behind, no half-written scenario and no hang."""
 
 import json
 import os
@@ -46,12 +47,12 @@ def alive(pids, within=10.0) -> list[int]:
     return left
 
 
-def start_reproduce(out):
-    """reproduce --quick of two scenarios on 2 workers, in its own process group; returns once
-    both workers run (and a first progress line is out)."""
+def start_reproduce(out, names=("planar_2dof", "case_a_estimated")):
+    """reproduce --quick of `names` on 2 workers, in its own process group; returns once both
+    worker processes exist (planar_2dof's quick runs take about 5 s, case_a_estimated's about
+    twice that)."""
     proc = subprocess.Popen(
-        drake_pfl_command()
-        + ["reproduce", "--quick", "--only", "case_a", "non_equilibrium", "--jobs", "2", "--out", str(out)],
+        drake_pfl_command() + ["reproduce", "--quick", "--only", *names, "--jobs", "2", "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -88,17 +89,49 @@ def test_the_command_refuses_fewer_than_one_job(tmp_path):
 
 
 @needs_proc
-def test_ctrl_c_stops_the_workers_and_leaves_no_scenario_half_written(tmp_path):
+def test_ctrl_c_stops_the_workers_and_keeps_exactly_the_finished_scenarios(tmp_path):
+    """Interrupted once planar_2dof is stored (its key.json, written last by the parent) while
+    case_a_estimated still runs: exit 130 within seconds, no worker left, planar_2dof's key.json
+    kept (a rerun reuses it), none for case_a_estimated, no report."""
     out = tmp_path / "out"
     proc, workers = start_reproduce(out)
+    deadline = time.monotonic() + 120.0
+    while not (out / "planar_2dof" / "key.json").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
     start = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C at a terminal: to the workers too
     stdout, stderr = proc.communicate(timeout=30)
     assert time.monotonic() - start < 10.0
     assert proc.returncode == 130 and stderr == "drake-pfl: interrupted\n", stderr
     assert alive(workers) == []
-    # Nothing claims to be whole: no scenario's key.json (written last), no report.
-    assert not list(out.rglob("key.json")) and not (out / "claims.json").exists()
+    assert "planar_2dof [pfl_c]" in stdout  # its progress lines came before it was stored
+    assert sorted(p.parent.name for p in out.rglob("key.json")) == ["planar_2dof"]
+    assert not (out / "claims.json").exists()
+
+
+@needs_proc
+def test_a_worker_that_dies_is_one_line_not_a_hang(tmp_path):
+    """A worker killed (SIGKILL, as by the out-of-memory killer) while scenarios run: the parent
+    stops the other worker and exits 1 with one line naming the unfinished scenarios, instead
+    of waiting for ever on a task no pool finishes."""
+    out = tmp_path / "out"
+    proc, workers = start_reproduce(out)
+    deadline = time.monotonic() + 120.0
+    # Once the workers have their tasks (a worker that dies before is replaced, losing nothing).
+    while not list(out.glob("*/poles.json")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    start = time.monotonic()
+    os.kill(workers[0], signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert time.monotonic() - start < 30.0
+    assert proc.returncode == 1, (stdout, stderr)
+    assert stderr.count("\n") == 1 and stderr.startswith(
+        "drake-pfl: error: reproduce: a worker process died (killed by SIGKILL)"
+    ), stderr
+    assert "unfinished; the finished scenarios are kept: run the same command again" in stderr
+    assert alive(workers) == []
 
 
 @needs_proc
@@ -111,6 +144,8 @@ def test_a_killed_reproduce_takes_its_workers_with_it(tmp_path):
 
 @pytest.mark.slow  # two quick reproduces of two scenarios: about 40 s
 def test_workers_write_what_one_process_writes(tmp_path):
+    """The same claims and runs (claims.json), poles and run summaries (wall times aside) on
+    one process and on two workers."""
     names = ["planar_2dof", "case_a"]
     reproduce(tmp_path / "one", names, quick=True, jobs=1)
     reproduce(tmp_path / "two", names, quick=True, jobs=2)

@@ -11,6 +11,7 @@ import numpy as np
 from drake_pfl.checks import Checker, ConfigError
 from drake_pfl.scenario import MAX_DURATION_S, load_scenario, resolve_scenario_path, shipped_scenarios
 from drake_pfl.studies.analysis import AnalysisError
+from drake_pfl.studies.workers import WorkerDied
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES, ControllerError
 
 # Default output folders: the main job's, and the one every other command writes under.
@@ -349,7 +350,7 @@ def main(argv=None) -> int:
     try:
         args = make_parser().parse_args(argv)
         return args.func(args)
-    except (CliError, ConfigError, ControllerError, AnalysisError) as e:
+    except (CliError, ConfigError, ControllerError, AnalysisError, WorkerDied) as e:
         print(f"drake-pfl: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 1
     except OSError as e:  # a full disk, a read-only or missing folder: one line

@@ -495,7 +495,7 @@ class _Worker:
             target=_worker_main, args=(texts, child_conn, os.getpid()), name="drake-pfl campaign worker", daemon=True
         )
         try:
-            with sigint_held() as caught:  # born with SIGINT blocked; a Ctrl-C meanwhile is held
+            with sigint_held() as caught:  # born with SIGINT ignored; a Ctrl-C meanwhile is held
                 self.process.start()
         finally:
             child_conn.close()

@@ -11,6 +11,11 @@ import threading
 import time
 
 
+class WorkerDied(RuntimeError):
+    """A local worker process ended while work was still running on it (killed, out of memory,
+    a crash): raised by the parent, one line for the command line."""
+
+
 def _watch_parent(parent_pid: int) -> None:
     while os.getppid() == parent_pid:
         time.sleep(0.5)

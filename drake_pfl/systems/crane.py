@@ -52,6 +52,9 @@ SHAPING_KINDS = ("none", "zv", "zvd", "zv_two_modes", "zvd_two_modes")
 # Which swing modes a shaper is designed for: the passive chain's (`swing_modes`) or the
 # closed loop's with the scenario's controller (the builder's `CraneClosedLoopPoles`).
 SHAPING_MODES = ("passive", "closed_loop")
+# The kinds a closed-loop design takes: the closed loop has one swing mode per plane (and on the
+# thrusters motor modes above it), not the passive chain's two.
+CLOSED_LOOP_SHAPING_KINDS = ("none", "zv", "zvd")
 
 # Bounds no construction-site crane trolley drive leaves.
 MAX_TROLLEY_MASS_KG = 1e5
@@ -60,6 +63,7 @@ MAX_SPEED_M_S = 20.0
 MAX_ACCELERATION_M_S2 = 20.0
 MAX_FORCE_N = 1e7
 MAX_RAIL_HALF_LENGTH_M = 1e3
+MAX_PLUMB_BLEND_TIME_S = 60.0
 
 
 def add_crane_mechanism(plant: MultibodyPlant):
@@ -119,7 +123,7 @@ class CraneConfig:
         c.positive("max_force", self.max_force, high=MAX_FORCE_N, unit=" N")
         c.positive("rail_half_length_x", self.rail_half_length_x, high=MAX_RAIL_HALF_LENGTH_M, unit=" m")
         c.positive("rail_half_length_y", self.rail_half_length_y, high=MAX_RAIL_HALF_LENGTH_M, unit=" m")
-        c.positive("plumb_blend_time", self.plumb_blend_time, high=60.0, unit=" s")
+        c.positive("plumb_blend_time", self.plumb_blend_time, high=MAX_PLUMB_BLEND_TIME_S, unit=" s")
         if travelling_mass is not None:
             needed = travelling_mass * self.max_acceleration
             c.require(
@@ -128,6 +132,11 @@ class CraneConfig:
                 f"is {self.max_force:g} N; accelerating {travelling_mass:g} kg at max_acceleration "
                 f"{self.max_acceleration:g} m/s^2 needs more than {needed:g} N",
             )
+
+    def holds_plumb(self, actuation: str) -> bool:
+        """Whether the controller's set point is the plumb one: the acceleration known
+        (feed_forward), hold_plumb, and a platform that acts (actuation not none)."""
+        return self.feed_forward and self.hold_plumb and actuation != "none"
 
     def rail_half_lengths(self) -> np.ndarray:
         return np.array([self.rail_half_length_x, self.rail_half_length_y])
@@ -208,6 +217,12 @@ class InputShaping:
     def check(self, c: Checker) -> None:
         c.choice("kind", self.kind, SHAPING_KINDS)
         c.choice("modes", self.modes, SHAPING_MODES)
+        if self.modes == "closed_loop":
+            c.require(
+                "kind",
+                self.kind in CLOSED_LOOP_SHAPING_KINDS,
+                f"is {self.kind!r}; allowed values with modes: closed_loop: {', '.join(CLOSED_LOOP_SHAPING_KINDS)}",
+            )
 
 
 # Swing modes and shapers.
@@ -582,7 +597,8 @@ def plumb_equilibrium(
     (ii) the load's origin is directly below the suspension point (its horizontal deviation from
     plumb is zero); the yaw q3 is given. The output joints q1, q2 are held there by the
     platform's wrench. Newton's method on those four equations from q = 0 (central-difference
-    Jacobian); raises ValueError if it does not converge (docs/crane.md section 7)."""
+    Jacobian); raises ValueError if it does not converge (docs/crane.md section 7). Leaves the
+    positions in `plant_context` at the answer."""
     a_W = np.asarray(a_W, dtype=float).reshape(3)
     if not np.all(np.isfinite(a_W)) or a_W[2] != 0.0:
         raise ValueError(f"a_W must be a finite horizontal acceleration [ax, ay, 0], got {a_W}")
@@ -628,8 +644,8 @@ def plumb_reference(
     command: TrolleyCommand, plant: MultibodyPlant, plant_context, x_ref, *, blend_time: float
 ) -> PiecewisePolynomial:
     """The controller's reference when it knows the trolley's commanded acceleration: the
-    positions q_ref (n rows; q3 the scenario's, everything else from the set point x_ref, which
-    is zero there) with q1, q2, q4, q5 the `plumb_equilibrium` of the commanded acceleration
+    positions q_ref (n rows): q3 the set point's (x_ref; its other positions are zero by the
+    scenario's check), q1, q2, q4, q5 the `plumb_equilibrium` of the commanded acceleration
     averaged over a window of `blend_time` centred on t,
     a_s(t) = (v_cmd(t + T/2) - v_cmd(t - T/2)) / T (the command is known ahead). a_s is
     piecewise linear; q_ref is the plumb equilibrium at its knots, linear in between (a
@@ -640,7 +656,6 @@ def plumb_reference(
     if not blend_time > 0.0:
         raise ValueError(f"blend_time must be positive, got {blend_time}")
     x_ref = np.asarray(x_ref, dtype=float)
-    n = plant.num_positions()
     q3 = x_ref[plant.GetJointByName("q3").position_start()]
     trajectory = command.trajectory
     t_begin, t_end = trajectory.start_time(), trajectory.end_time()
@@ -658,7 +673,5 @@ def plumb_reference(
         key = (round(float(a[0]), 12), round(float(a[1]), 12))
         if key not in cache:
             cache[key] = plumb_equilibrium(plant, plant_context, [key[0], key[1], 0.0], q3=q3)
-        q = x_ref[:n].copy()
-        q[:] = cache[key]
-        values.append(q)
+        values.append(cache[key])
     return PiecewisePolynomial.FirstOrderHold(knots, np.column_stack(values))

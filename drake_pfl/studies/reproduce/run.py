@@ -21,6 +21,7 @@ import json
 import multiprocessing
 import os
 import queue as queue_module
+import signal
 import time
 from importlib import metadata
 from pathlib import Path
@@ -58,7 +59,7 @@ from drake_pfl.studies.reproduce.table_ii import (
     table_ii_row_of,
     write_table_ii,
 )
-from drake_pfl.studies.workers import bind_to_parent, sigint_held
+from drake_pfl.studies.workers import WorkerDied, bind_to_parent, sigint_held
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES
 
 QUICK_DURATION_S = 10.0  # every run of `reproduce --quick` [s]
@@ -237,7 +238,8 @@ def reproduce(
     Scenarios whose inputs did not change are reused (see the module's docstring) unless `force`;
     `quick` shortens the runs and leaves out the claims that need the full run. `jobs`: local
     worker processes (default `default_jobs()`; 1 runs everything in this process, as does a
-    Meshcat)."""
+    Meshcat). The workers are spawned: they import the caller's main module, so a script that
+    calls this with more than one job must do so under `if __name__ == "__main__":`."""
     out = Path(out)
     jobs = default_jobs() if jobs is None else jobs
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
@@ -379,7 +381,8 @@ def _task(out: Path, name: str, modes, quick: bool, *, meshcat=None, progress=pr
     return _run_and_judge(out, name, modes, meshcat=meshcat, progress=progress, quick=quick)
 
 
-_progress_queue = None  # a worker's channel to the parent's progress bar
+_progress_queue = None  # a worker's channel to the parent: ("line", text) and ("done", name)
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _worker_init(progress_queue, parent_pid: int) -> None:
@@ -390,48 +393,79 @@ def _worker_init(progress_queue, parent_pid: int) -> None:
 
 
 def _worker_task(*args) -> dict:
-    return _task(*args, progress=_progress_queue.put)
+    """_task on a worker; its progress lines, then a "done" marker, go through the queue, so that
+    the parent has every line of a task before it stores the task's result."""
+    try:
+        return _task(*args, progress=lambda text: _progress_queue.put(("line", text)))
+    finally:
+        _progress_queue.put(("done", args[1]))
 
 
 def _run_on_workers(tasks, jobs: int, progress, store) -> None:
     """Runs `tasks` [(name, args of _task)] on `jobs` spawned worker processes, longest first,
-    relaying their progress lines, and `store(name, result)` as each finishes. A worker's
-    error is raised here (the other workers are stopped); so is a Ctrl-C."""
+    relaying their progress lines, and `store(name, result)` as each finishes (after its last
+    line). A worker's error is raised here once every other finished task is stored (the
+    workers still running are stopped); so is a worker process that dies (WorkerDied: no pool
+    would ever finish its task) and a Ctrl-C."""
     order = sorted(tasks, key=lambda task: -_TYPICAL_SECONDS.get(task[0], 20))
     context = multiprocessing.get_context("spawn")
-    # One BLAS thread per worker: the workers are the parallelism.
-    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    os.environ.update({k: "1" for k in saved})
+    # One BLAS thread per worker (the workers are the parallelism), unless the user set them.
+    unset = [k for k in BLAS_THREAD_VARIABLES if k not in os.environ]
+    os.environ.update({k: "1" for k in unset})
     try:
-        with sigint_held() as caught:  # the workers (and the queue's helper) are born with SIGINT blocked
+        with sigint_held() as caught:  # the workers (and the queue's helper) are born with SIGINT ignored
             progress_queue = context.Queue()
             pool = context.Pool(jobs, initializer=_worker_init, initargs=(progress_queue, os.getpid()))
+            workers = [p for p in multiprocessing.active_children() if p.name.startswith("SpawnPoolWorker")]
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        for k in unset:
+            os.environ.pop(k, None)
     if caught:
         pool.terminate()
         raise KeyboardInterrupt
     try:
         pending = {name: pool.apply_async(_worker_task, args) for name, args in order}
+        done = set()
 
         def relay(timeout):
             try:
-                progress(progress_queue.get(timeout=timeout))
+                item = progress_queue.get(timeout=timeout)
                 while True:
-                    progress(progress_queue.get_nowait())
+                    kind, payload = item
+                    if kind == "line":
+                        progress(payload)
+                    else:
+                        done.add(payload)
+                    item = progress_queue.get_nowait()
             except queue_module.Empty:
                 pass
 
         while pending:
             relay(0.2)
-            for name in [n for n, result in pending.items() if result.ready()]:
+            failed = None
+            for name in [n for n, result in pending.items() if result.ready() and n in done]:
                 result = pending.pop(name)
-                relay(0.05)  # its last lines first
-                store(name, result.get())
+                if result.successful():
+                    store(name, result.get())
+                elif failed is None:
+                    failed = result
+            if failed is not None:
+                failed.get()  # raises the worker's exception, the finished tasks stored
+            dead = [p for p in workers if p.exitcode is not None]
+            if dead:
+                relay(0.2)
+                for name in [n for n, result in pending.items() if result.ready() and n in done]:
+                    result = pending.pop(name)
+                    if result.successful():
+                        store(name, result.get())
+                code = dead[0].exitcode
+                how = f"exit code {code}"
+                if code < 0 and -code in signal.valid_signals():
+                    how = f"killed by {signal.Signals(-code).name}"
+                raise WorkerDied(
+                    f"reproduce: a worker process died ({how}), {', '.join(pending)} unfinished; the finished "
+                    "scenarios are kept: run the same command again to redo the others"
+                )
         pool.close()
         pool.join()
     finally:

@@ -261,6 +261,62 @@ def test_prediction_is_heun_with_the_reused_jacobian_basis():
     assert np.abs(P1 - P0 - Q).max() > 1e-5  # the prediction does move P
 
 
+def test_compiled_update_equals_the_numpy_path():
+    """The compiled update (numba) against the numpy path on the same stored state and
+    inputs: at k = 0 (refresh, no prediction), k = 1 (prediction, reused basis) and after
+    a stored non-diagonal P, with finite readings of every channel; to rounding."""
+    from drake_pfl.systems.state_estimator import compiled_ekf_kernel
+
+    if compiled_ekf_kernel() is None:
+        pytest.skip("numba not available (or DRAKE_PFL_NO_NUMBA)")
+    rng = np.random.default_rng(3)
+    u = np.array([1900.0, 40.0, -15.0])
+    diagram, diagram_context, plant, _ = imu_diagram(SensorsConfig())
+    diagram.GetInputPort("wrench").FixValue(diagram_context, u)
+    x_true = np.concatenate(([0.1, 0.2, 0.4, -0.1, -0.2], [0.05, -0.1, 0.2, 0.1, 0.0]))
+    plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(diagram_context), x_true)
+    y = diagram.GetOutputPort("y").Eval(diagram_context) + 0.01 * rng.normal(size=15)  # noisy readings
+    A = rng.normal(size=(10, 10)) * 0.05
+    P = A @ A.T + np.diag([0.01] * 10)
+    steps = {}
+    for compiled in (False, True):
+        estimator, x0 = make_estimator()
+        context = estimator.CreateDefaultContext()
+        estimator.get_measurement_input_port().FixValue(context, y)
+        estimator.get_wrench_input_port().FixValue(context, u)
+        assert estimator.use_compiled_kernel() if compiled else not estimator.evaluates_compiled()
+        steps[compiled] = [estimator.eval_step(context)]  # k = 0: refresh, no prediction
+        Simulator(estimator, context).AdvanceTo(0.5 * PERIOD)  # stores it (and the basis)
+        estimator.set_estimate(context, x0 + 0.01, P)
+        steps[compiled].append(estimator.eval_step(context))  # k = 1: prediction, reused basis
+        assert steps[compiled][-1].jacobian_basis is None
+    assert np.abs(steps[False][1].x_hat - (x0 + 0.01)).max() > 1e-3  # the update moved the estimate
+    for numpy_step, compiled_step in zip(steps[False], steps[True]):
+        # S^-1 by elimination instead of Eigen's inverse: rounding, amplified by cond(S)
+        # (1.5e8 at k = 0, P = 0.01 I against the gyroscopes' R = 1.5e-5) to some 1e-13.
+        np.testing.assert_allclose(compiled_step.x_hat, numpy_step.x_hat, rtol=0, atol=1e-11)
+        scale = np.abs(numpy_step.P).max()
+        np.testing.assert_allclose(compiled_step.P, numpy_step.P, rtol=0, atol=1e-10 * scale)
+        assert compiled_step.sample_index == numpy_step.sample_index and compiled_step.skipped_samples == 0
+
+
+def test_compiled_update_in_the_loop_equals_the_numpy_path(monkeypatch):
+    """0.3 s of the closed loop on estimated state with the compiled update from the
+    first sample against the numpy path throughout: the same estimates to rounding."""
+    from drake_pfl.systems import state_estimator
+
+    if state_estimator.compiled_ekf_kernel() is None:
+        pytest.skip("numba not available (or DRAKE_PFL_NO_NUMBA)")
+    runs = {}
+    for after in (10**9, 1):
+        monkeypatch.setattr(state_estimator, "COMPILE_AFTER_SAMPLES", after)
+        runs[after] = observed_run(0.3)
+    e_numpy, e_compiled = runs[10**9].estimation.x_hat, runs[1].estimation.x_hat
+    assert np.abs(e_numpy[-1] - e_numpy[0]).max() > 1e-3  # the estimate moved
+    np.testing.assert_allclose(e_compiled, e_numpy, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(runs[1].q, runs[10**9].q, rtol=0, atol=1e-12)
+
+
 def observed_run(t_final, *, initial_error=0.1, seed=0, **estimator):
     s = Scenario(feedback="observed", random_seed=seed)
     s.initial_state.q = [0.1, 0.2, 0.4, -0.1, -0.2]

@@ -36,7 +36,10 @@ those of sample k-1.
 """
 
 import dataclasses
+import math
+import os
 import typing
+import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
@@ -151,6 +154,10 @@ class StateEstimator(LeafSystem):
             config.initial_covariance, [config.initial_std_q] * (nx // 2) + [config.initial_std_v] * (nx // 2)
         )
         self._jacobian_period = config.jacobian_period
+        # The compiled update (numba, `_ekf_kernel`), taken up after COMPILE_AFTER_SAMPLES
+        # samples or by `use_compiled_kernel`; None: the numpy path.
+        self._kernel = None
+        self._kernel_countdown = COMPILE_AFTER_SAMPLES
         # The unit wrenches of the Jacobian refresh: u = 0, then each e_i.
         self._basis_wrenches = [u * AutoDiffXd(1.0) for u in np.vstack((np.zeros(nu), np.eye(nu)))]
         self._wrench_coefficients = np.ones(1 + nu)  # w = [1, u]: [F | H](x, u) = w @ basis
@@ -235,6 +242,18 @@ class StateEstimator(LeafSystem):
     def set_sample_index(self, context, k: int):
         context.SetDiscreteState(self._k_index, [float(k)])
 
+    def use_compiled_kernel(self) -> bool:
+        """Takes up the compiled update now (numba: compiled, or loaded from its cache) for
+        the common case (every channel sampled at every step); True if it is in use."""
+        self._kernel_countdown = 0
+        if self._kernel is None and self._every_channel_every_sample:
+            self._kernel = compiled_ekf_kernel()
+        return self._kernel is not None
+
+    def evaluates_compiled(self) -> bool:
+        """True if the update's covariance and gain arithmetic runs compiled (numba)."""
+        return self._kernel is not None
+
     def eval_step(self, context) -> EkfStep:
         """The filter's sample at the context's time: x̂_{k|k}, P_{k|k}, ... from the
         stored state and the inputs (cached; what the next discrete update stores)."""
@@ -287,6 +306,25 @@ class StateEstimator(LeafSystem):
             basis = self._jacobian_basis(x)
         else:
             basis = state.value(self._basis_index).reshape(1 + self._nu, -1)
+        if self._every_channel_every_sample and self._kernel_countdown > 0:
+            self._kernel_countdown -= 1
+            if self._kernel_countdown == 0:
+                self.use_compiled_kernel()
+        if self._kernel is not None and self._every_channel_every_sample and math.isfinite(sum(y.tolist())):
+            # The common case compiled: every channel due and finite.
+            x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, self._h(x), k > 0)
+            if ok:
+                value.set_value(
+                    EkfStep(
+                        x_hat=x_new,
+                        P=P_new,
+                        sample_index=k + 1,
+                        skipped_samples=skipped,
+                        jacobian_basis=basis if refreshed else None,
+                    )
+                )
+                return
+            # not finite: the numpy path below decides (and raises)
         w = self._wrench_coefficients
         w[1:] = u
         FH = w @ basis  # [F | H](x̄, u), F = I + T A
@@ -344,3 +382,165 @@ def _covariance(matrix, stds):
     if matrix is not None:
         return np.asarray(matrix, dtype=float)
     return np.diag(np.square(np.asarray(stds, dtype=float)))
+
+
+# The update's arithmetic compiled (numba, when installed), for the common case of every
+# channel due and finite: the same formulas as `_CalcStep`'s numpy path, [F | H] = w @ basis,
+# P̄ = F P F^T + Q (when `predict`), S = H P̄ H^T + R, K = P̄ H^T S^-1 (S^-1 by Gaussian
+# elimination with partial pivoting on S K^T = H P̄, instead of Eigen's inverse), x̂ = x̄ + K (y -
+# h), the Joseph form, in explicit loops: equal to the numpy path to rounding (tested), not to
+# the bit. `ok` is False when the result is not finite (then the numpy path decides).
+def _ekf_kernel(x_bar, P, basis, u, Q, R, y, h, predict):  # pragma: no cover (compiled)
+    # The loops run along rows (independent lanes, so they vectorize without reordering sums).
+    nx = x_bar.shape[0]
+    ny = y.shape[0]
+    nu = u.shape[0]
+    m = nx * nx
+    FH = basis[0].copy()
+    for j in range(nu):
+        uj = u[j]
+        row = basis[1 + j]
+        for c in range(FH.shape[0]):
+            FH[c] += uj * row[c]
+    P1 = np.empty((nx, nx))
+    if predict:
+        FP = np.zeros((nx, nx))  # F P
+        FT = np.empty((nx, nx))  # F^T
+        for i in range(nx):
+            for k in range(nx):
+                f = FH[i * nx + k]
+                FT[k, i] = f
+                for j in range(nx):
+                    FP[i, j] += f * P[k, j]
+        for i in range(nx):
+            for j in range(nx):
+                P1[i, j] = Q[i, j]
+            for k in range(nx):
+                f = FP[i, k]
+                for j in range(nx):
+                    P1[i, j] += f * FT[k, j]
+    else:
+        for i in range(nx):
+            for j in range(nx):
+                P1[i, j] = P[i, j]
+    H = np.empty((ny, nx))
+    HT = np.empty((nx, ny))
+    for r in range(ny):
+        for j in range(nx):
+            H[r, j] = FH[m + r * nx + j]
+            HT[j, r] = H[r, j]
+    HP = np.zeros((ny, nx))  # H P̄
+    for r in range(ny):
+        for k in range(nx):
+            hk = H[r, k]
+            for j in range(nx):
+                HP[r, j] += hk * P1[k, j]
+    S = R.copy()  # H P̄ H^T + R
+    for r in range(ny):
+        for k in range(nx):
+            a = HP[r, k]
+            for c in range(ny):
+                S[r, c] += a * HT[k, c]
+    # S Z = H P̄ solved for Z = K^T (S symmetric), by elimination with partial pivoting.
+    Z = HP.copy()
+    for col in range(ny):
+        piv = col
+        best = abs(S[col, col])
+        for r in range(col + 1, ny):
+            if abs(S[r, col]) > best:
+                best = abs(S[r, col])
+                piv = r
+        if piv != col:
+            for c in range(ny):
+                S[col, c], S[piv, c] = S[piv, c], S[col, c]
+            for c in range(nx):
+                Z[col, c], Z[piv, c] = Z[piv, c], Z[col, c]
+        d = S[col, col]
+        for r in range(col + 1, ny):
+            factor = S[r, col] / d
+            if factor != 0.0:
+                for c in range(col + 1, ny):
+                    S[r, c] -= factor * S[col, c]
+                for c in range(nx):
+                    Z[r, c] -= factor * Z[col, c]
+    for col in range(ny - 1, -1, -1):
+        for k in range(col + 1, ny):
+            s = S[col, k]
+            for c in range(nx):
+                Z[col, c] -= s * Z[k, c]
+        d = S[col, col]
+        for c in range(nx):
+            Z[col, c] /= d
+    x_new = x_bar.copy()
+    for r in range(ny):
+        e = y[r] - h[r]
+        for i in range(nx):
+            x_new[i] += Z[r, i] * e
+    IKHT = np.zeros((nx, nx))  # (I - K H)^T = I - H^T Z
+    for i in range(nx):
+        IKHT[i, i] = 1.0
+    for r in range(ny):
+        for i in range(nx):
+            a = H[r, i]
+            for j in range(nx):
+                IKHT[i, j] -= a * Z[r, j]
+    A = np.zeros((nx, nx))  # (I - K H) P̄
+    for i in range(nx):
+        for k in range(nx):
+            a = IKHT[k, i]
+            for j in range(nx):
+                A[i, j] += a * P1[k, j]
+    KR = np.zeros((nx, ny))  # K R
+    for r in range(ny):
+        for i in range(nx):
+            z = Z[r, i]
+            for c in range(ny):
+                KR[i, c] += z * R[r, c]
+    P_new = np.zeros((nx, nx))  # A (I - K H)^T + K R K^T
+    for i in range(nx):
+        for k in range(nx):
+            a = A[i, k]
+            for j in range(nx):
+                P_new[i, j] += a * IKHT[k, j]
+        for c in range(ny):
+            a = KR[i, c]
+            for j in range(nx):
+                P_new[i, j] += a * Z[c, j]
+    total = 0.0
+    for i in range(nx):
+        total += x_new[i]
+        for j in range(nx):
+            total += P_new[i, j]
+    return x_new, P_new, math.isfinite(total)
+
+
+_COMPILED = {}  # "ekf": the compiled _ekf_kernel, or None without numba
+# Samples on the numpy path before a filter takes up the compiled update: numba's import and
+# the kernel's load from its cache cost a fraction of a second once per process (a compile from
+# scratch a few seconds, once per installation), which a short run would not win back.
+COMPILE_AFTER_SAMPLES = 2000
+
+
+def compiled_ekf_kernel():
+    """`_ekf_kernel` compiled by numba (cached on disk), or None when numba is not installed or
+    DRAKE_PFL_NO_NUMBA is set (then the update stays in numpy)."""
+    if "ekf" not in _COMPILED:
+        kernel = None
+        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
+            try:
+                import numba
+            except ImportError:
+                numba = None
+            if numba is not None:
+                kernel = numba.njit(cache=True, nogil=True, error_model="numpy")(_ekf_kernel)
+                try:  # compiles (or loads) it for the argument types of `_CalcStep`
+                    nx, ny, nu = 2, 1, 1
+                    x, P, basis = np.zeros(nx), np.eye(nx), np.zeros((1 + nu, nx * nx + ny * nx))
+                    kernel(x, P, basis, np.zeros(nu), np.eye(nx), np.eye(ny), np.zeros(ny), np.zeros(ny), True)
+                except Exception as e:  # e.g. no writable cache: stay in numpy
+                    warnings.warn(
+                        f"StateEstimator: the compiled update is not available ({e}); using numpy", stacklevel=2
+                    )
+                    kernel = None
+        _COMPILED["ekf"] = kernel
+    return _COMPILED["ekf"]

@@ -245,18 +245,21 @@ def cold_start_s(cache_dir: str, *, numba: bool = True) -> tuple[float, float, f
     return tuple(float(v) for v in out.stdout.split())
 
 
-def estimator_cost_us(scenario, calls=300) -> tuple[float, float]:
+def estimator_cost_us(scenario, calls=300, *, compiled=False) -> tuple[float, float]:
     """The EKF step's cost [us], alone: a plain step, and one that refreshes the
     Jacobians. The estimator's state and inputs are those of the closed loop after 10
     samples (a stored Jacobian basis, the controller's wrench, noisy readings), its
     inputs fixed, so upstream systems are not counted; each call sets the sample index
-    (which invalidates the cached step) and evaluates the step."""
+    (which invalidates the cached step) and evaluates the step. `compiled`: with the
+    update's compiled kernel (numba) taken up first, else on the numpy path."""
     from drake_pfl.builder import ESTIMATOR, CreateScenarioContext, MakeSuspendedPlatformDiagram
 
     diagram = MakeSuspendedPlatformDiagram(scenario)
     loop_context = CreateScenarioContext(diagram, scenario)
     Simulator(diagram, loop_context).AdvanceTo(10.5 / scenario.controller.rate_hz)
     estimator = diagram.GetSubsystemByName(ESTIMATOR)
+    if compiled and not estimator.use_compiled_kernel():
+        return float("nan"), float("nan")
     estimator_loop_context = estimator.GetMyContextFromRoot(loop_context)
     context = estimator.CreateDefaultContext()
     context.SetTimeStateAndParametersFrom(estimator_loop_context)
@@ -272,6 +275,22 @@ def estimator_cost_us(scenario, calls=300) -> tuple[float, float]:
             estimator.eval_step(context)
         costs.append((time.perf_counter() - start) / calls * 1e6)
     return costs[0], costs[1]
+
+
+def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
+    """(wall, CPU) [s] of `simulate()` on estimated state; `numpy_ekf`: the EKF's update kept
+    on its numpy path throughout (else compiled from COMPILE_AFTER_SAMPLES on, as shipped)."""
+    from drake_pfl.systems import state_estimator
+
+    after = state_estimator.COMPILE_AFTER_SAMPLES
+    if numpy_ekf:
+        state_estimator.COMPILE_AFTER_SAMPLES = 10**12
+    try:
+        cpu = time.process_time()
+        wall = simulate(scenario=scenario).wall_time_s
+        return np.array([wall, time.process_time() - cpu])
+    finally:
+        state_estimator.COMPILE_AFTER_SAMPLES = after
 
 
 def profile_simulate(scenario, top: int) -> str:
@@ -369,22 +388,43 @@ def main():
 
     if args.no_estimated:
         return
-    closed = best["closed loop, simulate()"][0]
+    closed = best["closed loop, simulate()"]
     estimated = load_scenario(CASE_A_ESTIMATED)
-    closed_est = min(simulate(scenario=estimated).wall_time_s for _ in range(args.repeats))
-    plain, refresh = min(estimator_cost_us(estimated) for _ in range(args.repeats))
+    if args.duration is not None:
+        estimated.duration = args.duration
+    T_est = estimated.duration
+    estimator_cost_us(estimated, calls=1, compiled=True)  # the EKF kernel's load, once per process
+    print(f"machine load average before the estimated-state runs: {load_average()}")
+    runs = {
+        "closed loop, simulate() (EKF compiled)": lambda: run_estimated(estimated),
+        "closed loop, simulate(), numpy EKF": lambda: run_estimated(estimated, numpy_ekf=True),
+    }
+    best_est = {name: np.array([np.inf, np.inf]) for name in runs}
+    for _ in range(args.repeats):
+        for name, measure in runs.items():
+            best_est[name] = np.minimum(best_est[name], measure())
+    print(f"case A on estimated state (IMUs + EKF at {estimated.controller.rate_hz:g} Hz), {T_est:g} s simulated:")
+    print(f"  {'configuration':44s} {'wall [s]':>8s} {'x real':>8s} {'CPU [s]':>8s} {'x real':>8s} {'us/sample':>9s}")
+    samples = T_est * estimated.controller.rate_hz
+    for name, (wall, cpu) in best_est.items():
+        print(f"  {name:44s} {wall:8.3f} {T_est / wall:8.2f} {cpu:8.3f} {T_est / cpu:8.2f} {cpu / samples * 1e6:9.1f}")
+    wall_est, cpu_est = best_est["closed loop, simulate() (EKF compiled)"]
+    print(
+        f"  against the true-state loop (CPU, per sample): {cpu_est / samples * 1e6:.1f} vs "
+        f"{closed[1] / (T * scenario.controller.rate_hz) * 1e6:.1f} us; the plant alone "
+        f"{baseline[1] / (T * scenario.controller.rate_hz) * 1e6:.1f} us"
+    )
     p = estimated.estimator.jacobian_period
-    mean = ((p - 1) * plain + refresh) / p
-    print(f"case A on estimated state (IMUs + EKF at {estimated.controller.rate_hz:g} Hz):")
-    print(
-        f"  closed loop:                     {closed_est:7.3f} s wall  = {T / closed_est:6.1f}x real time "
-        f"({closed_est / closed:.2f}x the true-state loop, {closed_est / baseline[0]:.2f}x the plant alone, wall)"
-    )
-    print(
-        f"  EKF step:                        {plain:7.1f} us, {refresh:.1f} us with the AutoDiff Jacobian "
-        f"refresh every {p} steps: {mean:.1f} us on average "
-        f"({mean * 1e-6 * T * estimated.controller.rate_hz / closed_est:.0%} of the loop)"
-    )
+    for label, compiled in (("compiled", True), ("numpy", False)):
+        plain, refresh = min(estimator_cost_us(estimated, compiled=compiled) for _ in range(args.repeats))
+        mean = ((p - 1) * plain + refresh) / p
+        print(
+            f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the AutoDiff Jacobian "
+            f"refresh every {p} steps: {mean:.1f} us on average"
+        )
+    ratio = T_est / wall_est
+    print(f"  target >= 5x real time (wall): {ratio:.2f}x, {'met' if ratio >= 5 else 'NOT met'}")
+    print(f"machine load average after: {load_average()}")
 
 
 if __name__ == "__main__":

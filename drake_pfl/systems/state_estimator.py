@@ -22,6 +22,12 @@ wrench, and every sample combines them with its own u. (The paper's initial wren
 finite, or a channel between its own samples, is left out of the update (and counted as
 skipped when it was due); with no reading left the step is a prediction only.
 
+The update's arithmetic (the prediction of P, the gain, the state update, the Joseph form) runs
+compiled (numba, `_ekf_kernel`) in the common case, every channel due and finite, after
+COMPILE_AFTER_SAMPLES samples (`use_compiled_kernel` at once; DRAKE_PFL_NO_NUMBA keeps numpy):
+the same formulas as the numpy path, equal to it to rounding (S^-1 by elimination instead of
+Eigen's inverse); any other case, or a result that is not finite, takes the numpy path.
+
 The output `state` is x̂_{k|k}, computed from the state and the inputs at t_k, so the
 controller acts on the reading of the same instant; the discrete update stores it.
 
@@ -373,7 +379,8 @@ class StateEstimator(LeafSystem):
         discrete_state.set_value(self._x_index, step.x_hat)
         discrete_state.set_value(self._P_index, step.P.reshape(-1))
         discrete_state.set_value(self._k_index, [float(step.sample_index)])
-        discrete_state.set_value(self._skipped_index, [float(step.skipped_samples)])
+        if step.skipped_samples != discrete_state.value(self._skipped_index)[0]:
+            discrete_state.set_value(self._skipped_index, [float(step.skipped_samples)])
         if step.jacobian_basis is not None:
             discrete_state.set_value(self._basis_index, step.jacobian_basis.reshape(-1))
 

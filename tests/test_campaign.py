@@ -9,12 +9,12 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import alive, children, cmdline, drake_pfl_command, needs_proc
 
 from drake_pfl.checks import ConfigError
 from drake_pfl.scenario import load_scenario
@@ -320,33 +320,6 @@ def test_bad_campaign_files(tmp_path, diagrams_dir):
 # Process faults on the real command.
 
 
-def drake_pfl_command():
-    script = Path(sys.executable).with_name("drake-pfl")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "drake_pfl.apps.cli"]
-
-
-def children(pid) -> list[int]:
-    """The child processes of `pid` (from /proc)."""
-    kids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                kids.append(int(entry.name))
-    return kids
-
-
-def alive(pids, within=5.0) -> list[int]:
-    """Those of `pids` still running after `within` seconds."""
-    deadline = time.monotonic() + within
-    while (left := [p for p in pids if Path(f"/proc/{p}").exists()]) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
-
-
 def start_long_campaign(campaign_file, out, rows=2):
     campaign_file.write_text(campaign_file.read_text().replace("runs: 5", "runs: 200"))
     proc = subprocess.Popen(
@@ -365,16 +338,6 @@ def start_long_campaign(campaign_file, out, rows=2):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.05)
     return proc, workers + [p for p in children(proc.pid) if p not in workers]  # and the resource tracker
-
-
-def cmdline(pid) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
-
-
-needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
 
 @needs_proc

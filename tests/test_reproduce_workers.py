@@ -6,45 +6,12 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
+from processes import alive, cmdline, descendants, drake_pfl_command, needs_proc
 
 from drake_pfl.studies.reproduce.run import default_jobs, reproduce
-
-needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
-
-
-def drake_pfl_command():
-    script = Path(sys.executable).with_name("drake-pfl")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "drake_pfl.apps.cli"]
-
-
-def descendants(pid) -> list[int]:
-    """The processes below `pid` (from /proc)."""
-    parents = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    found, frontier = [], [pid]
-    while frontier:
-        kids = [p for p, parent in parents.items() if parent in frontier]
-        found += kids
-        frontier = kids
-    return found
-
-
-def alive(pids, within=10.0) -> list[int]:
-    deadline = time.monotonic() + within
-    while (left := [p for p in pids if Path(f"/proc/{p}").exists()]) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
 
 
 def start_reproduce(out, names=("planar_2dof", "case_a_estimated")):
@@ -63,13 +30,6 @@ def start_reproduce(out, names=("planar_2dof", "case_a_estimated")):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.05)
     return proc, workers
-
-
-def cmdline(pid) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
 
 
 def test_jobs_rule_and_default():
@@ -104,7 +64,7 @@ def test_ctrl_c_stops_the_workers_and_keeps_exactly_the_finished_scenarios(tmp_p
     stdout, stderr = proc.communicate(timeout=30)
     assert time.monotonic() - start < 10.0
     assert proc.returncode == 130 and stderr == "drake-pfl: interrupted\n", stderr
-    assert alive(workers) == []
+    assert alive(workers, within=10.0) == []
     assert "planar_2dof [pfl_c]" in stdout  # its progress lines came before it was stored
     assert sorted(p.parent.name for p in out.rglob("key.json")) == ["planar_2dof"]
     assert not (out / "claims.json").exists()
@@ -131,7 +91,7 @@ def test_a_worker_that_dies_is_one_line_not_a_hang(tmp_path):
         "drake-pfl: error: reproduce: a worker process died (killed by SIGKILL)"
     ), stderr
     assert "unfinished; the finished scenarios are kept: run the same command again" in stderr
-    assert alive(workers) == []
+    assert alive(workers, within=10.0) == []
 
 
 @needs_proc
@@ -139,7 +99,7 @@ def test_a_killed_reproduce_takes_its_workers_with_it(tmp_path):
     proc, workers = start_reproduce(tmp_path / "out")
     proc.kill()
     proc.wait(timeout=10)
-    assert alive(workers) == []
+    assert alive(workers, within=10.0) == []
 
 
 @pytest.mark.slow  # two quick reproduces of two scenarios: about 40 s

@@ -49,8 +49,6 @@ With `period`, the controller holds its wrench: u is its discrete state, updated
 import copy
 import dataclasses
 import math
-import os
-import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -61,6 +59,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_pfl.checks import Checker
 from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mechanism, make_plant
+from drake_pfl.systems import compiled
 from drake_pfl.systems.crane import base_acceleration_generalized_forces
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
@@ -287,35 +286,29 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
 
 
 _COMPILED = {}  # "3_2": the compiled _kernel_3_2, or None without numba
-# Calls of the Python lean path before a controller takes up the compiled kernel: numba's import
-# and the kernel's load from its cache cost about 1 s once per process (a compile from scratch
-# several seconds, once per installation), which 2 s of simulated time would not win back.
-COMPILE_AFTER_CALLS = 2000
+# Calls of the Python lean path before a controller takes up the compiled kernel
+# (drake_pfl/systems/compiled.py).
+COMPILE_AFTER_CALLS = compiled.COMPILE_AFTER_CALLS
+
+
+def _warm_up_3_2():
+    M = np.asfortranarray(np.eye(5))  # CalcMassMatrix's layout
+    x, gains, wrap = np.zeros(10), np.ones(10), np.zeros(1, dtype=np.int64)
+    return M, np.zeros(5), x, x, 0.0, np.zeros((3, 9)), gains, wrap, True, 1.0
 
 
 def compiled_kernel_3_2():
     """`_kernel_3_2` compiled by numba (cached on disk), or None when numba is not installed or
     DRAKE_PFL_NO_NUMBA is set (then the lean path stays in Python)."""
-    if "3_2" not in _COMPILED:
-        kernel = None
-        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                kernel = numba.njit(cache=True, nogil=True)(_kernel_3_2)
-                try:  # compiles (or loads) it for the argument types of the lean path
-                    M = np.asfortranarray(np.eye(5))  # CalcMassMatrix's layout
-                    x, gains, wrap = np.zeros(10), np.ones(10), np.zeros(1, dtype=np.int64)
-                    kernel(M, np.zeros(5), x, x, 0.0, np.zeros((3, 9)), gains, wrap, True, 1.0)
-                except Exception as e:  # e.g. no writable cache: stay in Python
-                    warnings.warn(
-                        f"PflController: the compiled kernel is not available ({e}); using Python", stacklevel=2
-                    )
-                    kernel = None
-        _COMPILED["3_2"] = kernel
-    return _COMPILED["3_2"]
+    return compiled.compiled(
+        _COMPILED,
+        "3_2",
+        _kernel_3_2,
+        _warm_up_3_2,
+        what="PflController: the compiled kernel",
+        fallback="Python",
+        nogil=True,
+    )
 
 
 def _fit_output_jacobian(plant, wrench_jacobian, mechanism, num_outputs, samples=8, tol=1e-12):

@@ -43,9 +43,7 @@ those of sample k-1.
 
 import dataclasses
 import math
-import os
 import typing
-import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
@@ -54,6 +52,7 @@ from pydrake.math import inv
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_pfl.checks import Checker
+from drake_pfl.systems import compiled
 from drake_pfl.systems.sensors import SensorsConfig, add_imus, measurement_channels
 
 
@@ -320,15 +319,7 @@ class StateEstimator(LeafSystem):
             # The common case compiled: every channel due and finite.
             x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, self._h(x), k > 0)
             if ok:
-                value.set_value(
-                    EkfStep(
-                        x_hat=x_new,
-                        P=P_new,
-                        sample_index=k + 1,
-                        skipped_samples=skipped,
-                        jacobian_basis=basis if refreshed else None,
-                    )
-                )
+                value.set_value(EkfStep(x_new, P_new, k + 1, skipped, basis if refreshed else None))
                 return
             # not finite: the numpy path below decides (and raises)
         w = self._wrench_coefficients
@@ -362,15 +353,7 @@ class StateEstimator(LeafSystem):
             P = I_KH @ P @ I_KH.T + K @ R @ K.T  # Joseph form
         if not np.isfinite(x.sum() + P.sum()) and not (np.isfinite(x).all() and np.isfinite(P).all()):
             raise RuntimeError(f"StateEstimator: the estimate became non-finite at sample {k}")
-        value.set_value(
-            EkfStep(
-                x_hat=x,
-                P=P,
-                sample_index=k + 1,
-                skipped_samples=skipped,
-                jacobian_basis=basis if refreshed else None,
-            )
-        )
+        value.set_value(EkfStep(x, P, k + 1, skipped, basis if refreshed else None))
 
     def _Update(self, context, discrete_state):
         # discrete_state holds the current values on entry: the basis stays unless
@@ -522,32 +505,27 @@ def _ekf_kernel(x_bar, P, basis, u, Q, R, y, h, predict):  # pragma: no cover (c
 
 
 _COMPILED = {}  # "ekf": the compiled _ekf_kernel, or None without numba
-# Samples on the numpy path before a filter takes up the compiled update: numba's import and
-# the kernel's load from its cache cost a fraction of a second once per process (a compile from
-# scratch a few seconds, once per installation), which a short run would not win back.
-COMPILE_AFTER_SAMPLES = 2000
+# Samples on the numpy path before a filter takes up the compiled update
+# (drake_pfl/systems/compiled.py).
+COMPILE_AFTER_SAMPLES = compiled.COMPILE_AFTER_CALLS
+
+
+def _warm_up_ekf():
+    nx, ny, nu = 2, 1, 1
+    x, P, basis = np.zeros(nx), np.eye(nx), np.zeros((1 + nu, nx * nx + ny * nx))
+    return x, P, basis, np.zeros(nu), np.eye(nx), np.eye(ny), np.zeros(ny), np.zeros(ny), True
 
 
 def compiled_ekf_kernel():
     """`_ekf_kernel` compiled by numba (cached on disk), or None when numba is not installed or
     DRAKE_PFL_NO_NUMBA is set (then the update stays in numpy)."""
-    if "ekf" not in _COMPILED:
-        kernel = None
-        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                kernel = numba.njit(cache=True, nogil=True, error_model="numpy")(_ekf_kernel)
-                try:  # compiles (or loads) it for the argument types of `_CalcStep`
-                    nx, ny, nu = 2, 1, 1
-                    x, P, basis = np.zeros(nx), np.eye(nx), np.zeros((1 + nu, nx * nx + ny * nx))
-                    kernel(x, P, basis, np.zeros(nu), np.eye(nx), np.eye(ny), np.zeros(ny), np.zeros(ny), True)
-                except Exception as e:  # e.g. no writable cache: stay in numpy
-                    warnings.warn(
-                        f"StateEstimator: the compiled update is not available ({e}); using numpy", stacklevel=2
-                    )
-                    kernel = None
-        _COMPILED["ekf"] = kernel
-    return _COMPILED["ekf"]
+    return compiled.compiled(
+        _COMPILED,
+        "ekf",
+        _ekf_kernel,
+        _warm_up_ekf,
+        what="StateEstimator: the compiled update",
+        fallback="numpy",
+        nogil=True,
+        error_model="numpy",
+    )

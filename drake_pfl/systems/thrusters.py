@@ -43,8 +43,6 @@ import copy
 import dataclasses
 import math
 import operator
-import os
-import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -61,6 +59,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_pfl.checks import Checker
 from drake_pfl.model import PLATFORM_BODY, WRENCH_COMPONENT_ROWS, WRENCH_FRAME, get_mechanism, make_plant
+from drake_pfl.systems import compiled
 from drake_pfl.systems.wind import AIR_DENSITY
 
 THRUSTERS = "thrusters"
@@ -251,33 +250,27 @@ def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, 
     return f
 
 
-_COMPILED = {}
-# Calls of the Python float path before an allocation takes up the compiled kernel (a short run
-# never pays numba's import and the kernel's load; docs/performance.md).
-COMPILE_AFTER_CALLS = 2000
+_COMPILED = {}  # "closed_form": the compiled _closed_form_kernel, or None without numba
+# Calls of the Python float path before an allocation takes up the compiled kernel
+# (drake_pfl/systems/compiled.py).
+COMPILE_AFTER_CALLS = compiled.COMPILE_AFTER_CALLS
+
+
+def _warm_up_closed_form():
+    return np.zeros(3), 0.0, np.zeros((4, 3)), np.zeros(4), np.ones(4), np.ones(4), -1.0, 1.0, 0.0, 1.0
 
 
 def compiled_closed_form():
     """`_closed_form_kernel` compiled by numba (cached on disk), or None when numba is not
     installed or DRAKE_PFL_NO_NUMBA is set (then the float path stays in Python)."""
-    if "closed_form" not in _COMPILED:
-        kernel = None
-        if not os.environ.get("DRAKE_PFL_NO_NUMBA"):
-            try:
-                import numba
-            except ImportError:
-                numba = None
-            if numba is not None:
-                kernel = numba.njit(cache=True)(_closed_form_kernel)
-                try:  # compiles (or loads) it for the argument types of the float path
-                    kernel(np.zeros(3), 0.0, np.zeros((4, 3)), np.zeros(4), np.ones(4), np.ones(4), -1.0, 1.0, 0.0, 1.0)
-                except Exception as e:  # e.g. no writable cache: stay in Python
-                    warnings.warn(
-                        f"ThrustAllocation: the compiled kernel is not available ({e}); using Python", stacklevel=2
-                    )
-                    kernel = None
-        _COMPILED["closed_form"] = kernel
-    return _COMPILED["closed_form"]
+    return compiled.compiled(
+        _COMPILED,
+        "closed_form",
+        _closed_form_kernel,
+        _warm_up_closed_form,
+        what="ThrustAllocation: the compiled kernel",
+        fallback="Python",
+    )
 
 
 # The unordered pairs (i, j), i < j, of four thrusters.

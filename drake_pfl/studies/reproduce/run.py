@@ -94,7 +94,7 @@ class Progress:
         self._steps, self._step, self._start = steps, 0, start
 
     def __call__(self, text: str) -> None:
-        self._step = min(self._step + 1, self._steps)
+        self._step += 1
         bar = "#" * round(30 * self._step / self._steps)
         print(f"[{bar:<30}] {self._step}/{self._steps} {text} ({time.perf_counter() - self._start:.1f} s)", flush=True)
 

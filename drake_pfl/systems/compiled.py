@@ -1,0 +1,45 @@
+"""numba-compiled kernels of the float paths (the PFL law, the thrust allocation, the EKF's
+update): one way to compile, cache and fall back, shared by the systems that have them.
+
+Each kernel is a plain Python function that its system also runs uncompiled or mirrors in its
+reference path (tested equal). `compiled(cache, key, function, warm_up_args, ...)` compiles it
+once per process with `numba.njit(cache=True)` (loaded from numba's on-disk cache after the
+first compile of an installation) and runs it once on `warm_up_args()`, so that the loop never
+pays the compile; it returns None, and the system stays on its Python path, when numba is not
+installed, when DRAKE_PFL_NO_NUMBA is set, or when the compile fails (with one warning).
+
+A system takes its kernel up after COMPILE_AFTER_CALLS calls of its Python path: numba's import
+and the kernel's load cost about a second once per process (a compile from scratch several
+seconds, once per installation), which a short run (or a `Linearize`) would not win back.
+"""
+
+import os
+import warnings
+
+COMPILE_AFTER_CALLS = 2000
+
+
+def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, **options):
+    """The compiled `function` (numba.njit(cache=True, **options)), kept in `cache[key]` (the
+    owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of
+    the types the system calls it with. `what` and `fallback` name it in the warning, e.g.
+    "PflController: the compiled kernel" and "Python"."""
+    if key not in cache:
+        cache[key] = _compile(function, warm_up_args, what, fallback, options)
+    return cache[key]
+
+
+def _compile(function, warm_up_args, what, fallback, options):
+    if os.environ.get("DRAKE_PFL_NO_NUMBA"):
+        return None
+    try:
+        import numba
+    except ImportError:
+        return None
+    kernel = numba.njit(cache=True, **options)(function)
+    try:  # compiles (or loads) it for the argument types of the system's calls
+        kernel(*warm_up_args())
+    except Exception as e:  # e.g. no writable cache
+        warnings.warn(f"{what} is not available ({e}); using {fallback}", stacklevel=4)
+        return None
+    return kernel

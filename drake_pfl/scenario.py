@@ -151,6 +151,13 @@ class Scenario:
             x[:, n:] += A * w * np.cos(w * t + phase)
         return x
 
+    @property
+    def reference_is_constant(self) -> bool:
+        """Whether the controller's reference is the constant set point `x_ref()`: not with a
+        sinusoid added, nor with a crane's plumb set point (docs/crane.md section 7.1)."""
+        moving_crane = self.crane is not None and self.crane.holds_plumb(self.actuation)
+        return self.reference_trajectory is None and not moving_crane
+
     def x_ref(self) -> np.ndarray:
         n = self.num_joints
         return np.concatenate((_or_zeros(self.reference.q, n), _or_zeros(self.reference.v, n)))

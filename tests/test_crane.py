@@ -913,6 +913,22 @@ def test_comparison_study_gives_one_row_per_scenario_with_finite_kpis(tmp_path):
     assert math.isfinite(energy) and energy > 0
 
 
+def test_a_run_records_the_plumb_set_point_it_tracked():
+    """simulate() logs the moving set point of a plumb-holding crane run (the figures' dashed
+    reference and the KPIs use it): during the first acceleration pulse q2_ref is the plumb
+    equilibrium of 1 m/s^2 (-0.0507 rad), and the constant set point is logged only without."""
+    from drake_pfl.studies.simulate import simulate
+
+    s = dataclasses.replace(load_scenario("crane_pfl_c_feed_forward"), duration=0.6)
+    assert not s.reference_is_constant
+    r = simulate(scenario=s)
+    k = np.searchsorted(r.t, 0.5)
+    q2 = load_scenario("crane_pfl_c_feed_forward").mechanism.joints.index("q2")
+    assert r.x_ref[k, q2] == pytest.approx(-0.05072739, abs=1e-6)
+    assert load_scenario("crane_pfl_c").reference_is_constant
+    assert load_scenario("crane_passive").reference_is_constant  # the platform off: nothing tracks it
+
+
 def test_constant_acceleration_the_feed_forward_holds_the_load_plumb_and_without_it_the_load_lags():
     """A trolley at constant acceleration a (0.1 m/s^2, from -5 m towards 5 m: the first 10 s of
     the triangle), measured over [8.5, 9.5] s (before the plumb set point starts its ramp to the

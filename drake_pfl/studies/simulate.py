@@ -197,7 +197,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
     station = builder.AddNamedSystem("station", MakeSuspendedPlatformDiagram(scenario, meshcat))
     period = 1.0 / scenario.controller.rate_hz
     logged = {"state": period, "wrench": period}
-    if scenario.reference_trajectory is not None:
+    if not scenario.reference_is_constant:
         logged["reference"] = period
     if scenario.feedback != "true_state":
         logged.update(estimate=period, estimator_covariance=COVARIANCE_LOG_PERIOD)

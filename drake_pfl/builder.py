@@ -12,7 +12,8 @@ its ports. The sampled closed loop:
 
 Exported ports (by name; what a caller may use):
 - outputs `state` (the true plant's (q, v)), `wrench` (u as applied to the actuation: held in
-  the sampled loop, so at t_k a logger still sees sample k-1's wrench; `simulate` realigns),
+  the sampled loop, so at t_k a logger still sees sample k-1's wrench, except where
+  `wrench_output_is_held` says it is not; `simulate` realigns),
   `reference` (q_ref, v_ref; closed loops), `wind_velocity_W` (when the scenario has wind or the
   diagram is interactive), and with an estimator `estimated_state` (x̂_k|k, what the controller
   acts on), `estimate`, `estimator_covariance`, `skipped_samples` (the stored values of the last
@@ -320,6 +321,18 @@ def AddPflController(
     )
 
 
+def wrench_output_is_held(scenario: Scenario) -> bool:
+    """Whether the sampled loop's exported `wrench` is held (at t_k it still shows sample k-1's
+    wrench, until the updates of t_k). It is, except with the thrusters on true state: they sample
+    the controller's wrench at t_k themselves and nothing else reads it, so `wrench` is then the
+    controller's wrench of the current sample (no extra hold, one event less per sample; it reads
+    only the true state and the reference, which no update of t_k changes, so a logger's reading
+    at t_k is the wrench the thrusters sample in the updates of t_k). With an
+    estimator the hold stays: the EKF's update at t_k needs the wrench held over the last period,
+    u_{k-1}. `simulate.collect` realigns a held log by one sample."""
+    return not (scenario.actuation == "thrusters" and scenario.feedback == "true_state")
+
+
 def AddWrenchHold(builder: DiagramBuilder, scenario: Scenario, wrench: OutputPort) -> OutputPort:
     """The controller's sample-and-hold at controller.rate_hz (a C++ ZeroOrderHold)."""
     zoh = builder.AddNamedSystem(
@@ -498,10 +511,10 @@ def MakeSuspendedPlatformDiagram(
     for block in controllers:
         builder.Connect(reference, block.reference)
     if actuation is not None and actuation.state is not None:
-        # The thrusters sample the controller's wrench themselves (`period`); the held wrench
-        # below is what the estimator and the logs see.
+        # The thrusters sample the controller's wrench themselves (`period`); with an estimator
+        # the held wrench below is what it and the logs see.
         builder.Connect(wrench, actuation.wrench)
-    if loop == "sampled" and not own_hold:
+    if loop == "sampled" and not own_hold and wrench_output_is_held(scenario):
         wrench = AddWrenchHold(builder, scenario, wrench)
     if actuation is not None and actuation.state is None:
         builder.Connect(wrench, actuation.wrench)

@@ -546,6 +546,31 @@ def test_closed_loop_with_ideal_thrusters_equals_the_ideal_loop():
     np.testing.assert_allclose(x, x_ideal, atol=1e-6)
 
 
+@pytest.mark.parametrize("feedback", ["true_state", "estimated"])
+def test_logged_wrench_and_thrust_command_are_those_of_the_sample(feedback):
+    """u[k] is the controller's wrench of sample k and thrust_command[k] its allocation at x[k],
+    whether `wrench` is held (with an estimator) or not (true state: the thrusters sample the
+    controller themselves, `builder.wrench_output_is_held`); the last sample included."""
+    from drake_pfl.builder import wrench_output_is_held
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.studies.simulate import simulate
+
+    s = load_scenario("case_a_thrusters")
+    s.feedback = feedback
+    assert wrench_output_is_held(s) == (feedback != "true_state")
+    r = simulate(scenario=s, t_final=0.05)
+    assert r.outcome == "completed" and len(r.t) == 51 == len(r.u) == len(r.thrusters.thrust_command)
+    controller = PflController(s.model, s.controller)
+    allocation = ThrustAllocation(s.model, s.thrusters)
+    acted_on = r.estimation.x_hat if feedback == "estimated" else np.hstack((r.q, r.v))
+    for k in (0, 1, 17, len(r.t) - 1):
+        np.testing.assert_allclose(r.u[k], controller.CalcWrench(acted_on[k], r.x_ref[k]), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            r.thrusters.thrust_command[k], allocation.CalcThrustCommand(r.u[k], acted_on[k]), rtol=1e-12, atol=1e-9
+        )
+    assert np.abs(r.u[1] - r.u[0]).max() > 1e-3  # consecutive samples differ: a shift would show
+
+
 # Meshcat: the thrust arrows (and no wind arrow without wind).
 class SpyMeshcat:
     """Records what the overlay sends: the objects set and each path's last transform and

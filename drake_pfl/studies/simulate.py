@@ -17,7 +17,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
+from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState, wrench_output_is_held
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
 from drake_pfl.systems.pfl_controller import ControllerError
@@ -353,10 +353,11 @@ def _is_integrator_failure(text: str) -> bool:
 
 
 def collect(run: Run, outcome: Outcome) -> SimulationResult:
-    """The logged samples, realigned: the wrench logger sees at t_k the wrench held since t_k-1
-    (publish events come before the discrete update of the same instant), so its log is shifted
-    by one sample and the last sample's wrench is read from the diagram after the final update.
-    The estimator's stored estimate is realigned the same way. A run stopped early may lack the
+    """The logged samples, realigned: where the wrench is held (`wrench_output_is_held`), its
+    logger sees at t_k the wrench held since t_k-1 (publish events come before the discrete update
+    of the same instant), so its log is shifted by one sample and the last sample's wrench is read
+    from the diagram after the final update. The estimator's stored estimate and the thrusters' held
+    command are realigned the same way. A run stopped early may lack the
     last samples of some logs, or every sample (then the state it stopped in is the one sample,
     with no wrench: NaN)."""
     scenario, context, station = run.scenario, run.context, run.station
@@ -375,7 +376,7 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
         return data
 
     state = log("state")
-    u = held("wrench")
+    u = held("wrench") if wrench_output_is_held(scenario) else log("wrench").data().T
     has_estimator = "estimate" in run.loggers
     if has_estimator:
         x_hat = held("estimate")
@@ -408,7 +409,7 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
             config=scenario.thrusters,
             t=t,
             thrust=thrust,
-            thrust_command=log("thrust_command").data().T[:k],
+            thrust_command=held("thrust_command")[:k],
             u_realized=realized_wrench(scenario.thrusters, scenario.model, x[:k, :n], thrust),
         )
     return SimulationResult(

@@ -829,7 +829,8 @@ def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | 
     `spatial_forces`, `thrust`, `thrust_command` and `u_realized` (electrical power and
     energy: `electrical_power`, `electrical_energy` of the logged thrust). With
     `period`, the thrust commands are held (ZeroOrderHold) at that period: the allocation
-    runs at the flight controller's rate instead of continuously."""
+    runs at the flight controller's rate instead of continuously, and `thrust_command` is the held
+    command."""
     config.check(Checker("thrusters config"))
     N = config.count
     builder = DiagramBuilder()
@@ -837,11 +838,15 @@ def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | 
     builder.ExportInput(allocation.get_wrench_input_port(), "wrench")
     builder.ExportInput(allocation.get_state_input_port(), "state")
     command = allocation.get_thrust_command_output_port()
-    builder.ExportOutput(command, "thrust_command")
     if period is not None:
         hold = builder.AddNamedSystem("thrust_command_hold", ZeroOrderHold(period, N))
         builder.Connect(command, hold.get_input_port())
         command = hold.get_output_port()
+    # The command as the motors receive it: held with `period` (at t_k a logger still sees sample
+    # k-1's command, as the allocation computed it in the updates of t_k-1; evaluating the
+    # allocation in a publish at t_k instead would see the inputs before that instant's
+    # unrestricted updates, e.g. the sensors' noise, not the ones the hold sampled).
+    builder.ExportOutput(command, "thrust_command")
     if config.time_constant > 0.0:
         lag = builder.AddNamedSystem("motor_lag", FirstOrderLowPassFilter(config.time_constant, N))
         builder.Connect(command, lag.get_input_port())

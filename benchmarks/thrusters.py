@@ -9,8 +9,7 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
               shared machine the CPU time of the process is the steadier figure). The same
-              thruster loop without the motor lag (time_constant 0): what its states cost; and
-              without the builder's `wrench_zoh` (a proposed change, docs/performance.md). Also the
+              thruster loop without the motor lag (time_constant 0): what its states cost. Also the
               thruster loop with the same loggers but `u_realized` (CPU time): what logging
               the port costs against computing it after the run (`realized_wrench`).
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
@@ -117,26 +116,12 @@ def _without_u_realized_log(scenario, duration: float) -> float:
     return time.process_time() - start
 
 
-def _without_wrench_hold(fn):
-    """fn() with the builder's `wrench_zoh` left out (the proposed builder change for thrusters
-    on true state: the logs then see the unheld wrench, so only the timing counts here)."""
-    import drake_pfl.builder as builder
-
-    add_hold = builder.AddWrenchHold
-    builder.AddWrenchHold = lambda _builder, _scenario, wrench: wrench
-    try:
-        return fn()
-    finally:
-        builder.AddWrenchHold = add_hold
-
-
 def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]]:
     """(wall, CPU) seconds, best of `repeats`, per configuration."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
     no_lag = copy.deepcopy(scenarios["case_a_thrusters"])
     no_lag.thrusters.time_constant = 0.0  # what the motor lag's four states cost
     scenarios["case_a_thrusters, no motor lag"] = no_lag
-    scenarios["case_a_thrusters, no wrench_zoh"] = scenarios["case_a_thrusters"]
     # numba's import and the kernels' load, once per process (runs take them up after
     # COMPILE_AFTER_CALLS samples).
     PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
@@ -145,10 +130,7 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
     for _ in range(repeats):
         for name, scenario in scenarios.items():
             start, cpu = time.perf_counter(), time.process_time()
-            if name.endswith("no wrench_zoh"):
-                result = _without_wrench_hold(lambda: simulate(scenario=scenario, t_final=duration))  # noqa: B023
-            else:
-                result = simulate(scenario=scenario, t_final=duration)
+            result = simulate(scenario=scenario, t_final=duration)
             wall, cpu = time.perf_counter() - start, time.process_time() - cpu
             if result.outcome != "completed":
                 raise RuntimeError(f"{name}: {result.outcome} ({result.reason})")
@@ -181,11 +163,6 @@ def main(argv=None) -> None:
             f"  case_a_thrusters, no motor lag {lag_wall:7.2f} s | {lag_cpu:6.2f} s  "
             f"({lag_cpu / ideal_cpu:.2f} x ideal: the lag's four states cost "
             f"{1e6 * (thrusters_cpu - lag_cpu) / (per_s * 1000):.0f} us per 1 ms sample)"
-        )
-        hold_cpu = best["case_a_thrusters, no wrench_zoh"][1]
-        print(
-            f"  case_a_thrusters, no wrench_zoh (proposed builder change) {hold_cpu:6.2f} s CPU  "
-            f"({hold_cpu / ideal_cpu:.2f} x ideal)"
         )
         no_log = best["no_u_realized_log"][1]
         print(f"  case_a_thrusters without the u_realized log (CPU): {no_log:.2f} s, {no_log / ideal_cpu:.2f} x ideal")

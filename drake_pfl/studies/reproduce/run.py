@@ -364,7 +364,7 @@ def _run_and_judge(out: Path, name: str, modes, *, meshcat, progress, quick) -> 
 # Longest first, so that two workers finish together (measured wall times of a full run, s).
 _TYPICAL_SECONDS = {
     "experiment_known_load_thrusters": 80,
-    "crane": 75,
+    CRANE_STUDY: 75,
     "experiment_unknown_load_thrusters": 72,
     "experiment_known_load": 65,
     "experiment_unknown_load": 65,

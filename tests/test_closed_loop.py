@@ -1,4 +1,5 @@
-"""Nonlinear closed-loop runs of the paper's scenarios (30 s each, a few seconds of wall time)."""
+"""Nonlinear closed-loop runs of the paper's scenarios (30 s each, a few seconds of wall time; the
+planar model's shortened in the default suite)."""
 
 import dataclasses
 
@@ -11,31 +12,37 @@ from drake_pfl.studies.analysis import find_equilibrium
 from drake_pfl.studies.simulate import simulate
 
 
-def SLOW(name):
-    """A 30 s run of the full model: a long study (reproduce checks the same claims in CI)."""
-    return pytest.param(name, marks=pytest.mark.slow)
-
-
 def run(diagrams_dir, name, mode, **changes):
     s = load_scenario(diagrams_dir / f"{name}.yaml", controller=mode)
     return simulate(scenario=dataclasses.replace(s, **changes))
 
 
-@pytest.mark.parametrize("name", [SLOW("case_a"), SLOW("case_b"), "planar_2dof"])
-def test_pfl_with_coupling_converges(diagrams_dir, name):
-    r = run(diagrams_dir, name, "pfl_c")
+def SLOW(name):
+    """A 30 s run of the full model: a long study (reproduce checks the same claims in CI)."""
+    return pytest.param(name, None, marks=pytest.mark.slow, id=name)
+
+
+# The planar model's runs in the default suite are shortened (the shipped 30 s in the slow
+# ones): PFL-C brings the planar chain within 1e-3 of rest by 10.4 s (2.5e-5 rad, 2.9e-5
+# rad/s at 15 s, so the bound keeps a margin of 40 and a loop converging 2 x slower fails it);
+# PFL-S settles q2 within 1e-3 by 0.2 s and leaves the cable swinging undamped, its peak to
+# peak 0.2676 rad over [5, 10] s as over [25, 30] s.
+@pytest.mark.parametrize("name, duration", [SLOW("case_a"), SLOW("case_b"), ("planar_2dof", 15.0)])
+def test_pfl_with_coupling_converges(diagrams_dir, name, duration):
+    r = run(diagrams_dir, name, "pfl_c", **({} if duration is None else {"duration": duration}))
     assert r.completed, r.reason
-    assert r.t[-1] == pytest.approx(30.0)
+    assert r.t[-1] == pytest.approx(duration or 30.0)
     assert np.abs(r.q[-1]).max() < 1e-3
     assert np.abs(r.v[-1]).max() < 1e-3
     # it did start away from the equilibrium
     assert np.abs(r.q[0]).max() >= 0.2
 
 
-@pytest.mark.parametrize("name", [SLOW("case_a"), SLOW("case_b"), "planar_2dof"])
-def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name):
-    r = run(diagrams_dir, name, "pfl_s")
+@pytest.mark.parametrize("name, duration", [SLOW("case_a"), SLOW("case_b"), ("planar_2dof", 10.0)])
+def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name, duration):
+    r = run(diagrams_dir, name, "pfl_s", **({} if duration is None else {"duration": duration}))
     assert r.completed, r.reason
+    assert r.t[-1] == pytest.approx(duration or 30.0)
     ny, nc = r.scenario.mechanism.num_outputs, r.scenario.mechanism.num_passive
     last = r.t >= r.t[-1] - 5.0
     assert np.abs(r.q[last, ny:]).max() < 1e-3  # q4, q5 settle

@@ -821,15 +821,26 @@ def test_closed_loop_modes_with_a_yaw_set_point():
 
 
 def test_a_shaper_for_the_closed_loop_leaves_pfl_c_a_smaller_residual_than_one_for_the_passive_chain():
-    """PFL-C not told the acceleration, the 5 m move, residual over 5 s after the stop: the ZV
+    """PFL-C not told the acceleration, the 5 m move, residual over 2.5 s after the stop: the ZV
     shaper of the closed loop's mode leaves less than 0.35 of what the passive chain's two-mode
     ZV leaves, which leaves less than 0.35 of no shaping (measured 9.6, 45 and 223 mm;
-    docs/crane.md section 8)."""
+    docs/crane.md section 8).
+
+    Each run ends with its residual window: 2.5 s, more than one period of the closed loop's
+    0.477 Hz mode (2.09 s), so the window holds the largest swing of every residual oscillation
+    of that mode however its phase falls at the stop (it decays after; the peaks, measured over
+    1, 1.5, 2.2, 3 s and to 13 s, are the same three numbers). A shaper that left more residual
+    still shows it inside the first period after the stop."""
+    from drake_pfl.builder import CraneClosedLoopModes
+
     base = load_scenario("crane_closed_loop_shaped_pfl_c")
+    window = 2.5
+    assert window > 1 / CraneClosedLoopModes(base)[0].frequency_hz
     residual = {}
     for kind, modes in (("zv", "closed_loop"), ("zv_two_modes", "passive"), ("none", "passive")):
-        s = dataclasses.replace(base, duration=13.0, shaping=InputShaping(kind=kind, modes=modes))
-        move = crane_move(s, name=kind, window=5.0)
+        s = dataclasses.replace(base, shaping=InputShaping(kind=kind, modes=modes))
+        s = dataclasses.replace(s, duration=trolley_command(s).end_time + window)
+        move = crane_move(s, name=kind, window=window)
         assert move.outcome == "completed"
         residual[kind] = move.kpis.residual_swing_peak
     assert residual["zv"] < 0.35 * residual["zv_two_modes"]

@@ -30,6 +30,10 @@ from drake_pfl.studies.campaign import (
 )
 from drake_pfl.studies.simulate import simulate
 
+# One xdist worker runs this module's tests one after the other (pyproject.toml's addopts): its
+# real processes (2 workers each), signals and timings are not run beside the other such module.
+pytestmark = pytest.mark.xdist_group("processes")
+
 CAMPAIGN = """\
 base: {base}
 runs: 5

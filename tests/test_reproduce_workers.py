@@ -13,6 +13,10 @@ from processes import alive, cmdline, descendants, drake_pfl_command, needs_proc
 
 from drake_pfl.studies.reproduce.run import default_jobs, reproduce
 
+# One xdist worker runs this module's tests one after the other (pyproject.toml's addopts): its
+# real processes (2 workers each), signals and timings are not run beside the other such module.
+pytestmark = pytest.mark.xdist_group("processes")
+
 
 def start_reproduce(out, names=("planar_2dof", "case_a_estimated")):
     """reproduce --quick of `names` on 2 workers, in its own process group; returns once both

@@ -7,7 +7,7 @@ its ports. The sampled closed loop:
     reference ─► pfl_controller ─► hold (1 kHz) ─► platform_actuation ─┐
                       ▲                                               ├─► plant ─► state
                       └── state (true, or the estimator's) ◄──────────┘
-    wind ─► aerodynamic_drag ─► (summed with the actuation's spatial forces)
+    wind ─► aerodynamic_drag (on the plant's state) ─► plant's applied generalized forces
     plant ─► imus ─► state_estimator (feedback: estimated | observed)
 
 Exported ports (by name; what a caller may use):
@@ -94,7 +94,7 @@ class ActuationBlock:
 @dataclasses.dataclass(frozen=True)
 class WindBlock:
     wind_velocity_W: OutputPort
-    spatial_forces: OutputPort  # the drag on platform and load
+    generalized_forces: OutputPort  # the drag on platform and load, into the plant (AddWind)
     gust: InputPort | None  # extra wind added to the scenario's (with gust=True)
 
 
@@ -242,7 +242,8 @@ def CraneClosedLoopModes(scenario: Scenario) -> list[SwingMode]:
 
 
 def AddWind(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, gust: bool = False) -> WindBlock:
-    """The scenario's wind and the drag it makes on platform and load; with `gust`, an extra
+    """The scenario's wind and the drag it makes on platform and load, connected to the plant's
+    applied-generalized-force input (the drag reads the plant's state); with `gust`, an extra
     wind input (`gust_W`, exported by the caller) is added to it."""
     source = builder.AddSystem(MakeWindSource(scenario.wind, scenario.duration))
     wind = source.get_output_port()
@@ -252,9 +253,11 @@ def AddWind(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, 
         builder.Connect(wind, total.get_input_port(0))
         gust_input, wind = total.get_input_port(1), total.get_output_port()
     drag = builder.AddNamedSystem("aerodynamic_drag", AerodynamicDrag(plant, scenario.wind))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), drag.get_body_velocities_input_port())
+    builder.Connect(plant.get_state_output_port(), drag.get_state_input_port())
     builder.Connect(wind, drag.get_wind_input_port())
-    return WindBlock(wind, drag.get_output_port(), gust_input)
+    forces = drag.get_generalized_forces_output_port()
+    builder.Connect(forces, plant.get_applied_generalized_force_input_port())
+    return WindBlock(wind, forces, gust_input)
 
 
 def AddPushInput(builder: DiagramBuilder) -> tuple[InputPort, OutputPort]:
@@ -458,10 +461,9 @@ def MakeSuspendedPlatformDiagram(
         builder.ExportInput(wind.gust, "gust_W")
         push_input, push = AddPushInput(builder)
         builder.ExportInput(push_input, "push")
-        forces += [wind.spatial_forces, push]
+        forces.append(push)
     elif not scenario.wind.is_calm():
         wind = AddWind(builder, plant, scenario)
-        forces.append(wind.spatial_forces)
     SumSpatialForces(builder, plant, forces)
     plant_state = plant.get_state_output_port()
     crane = None

@@ -1,0 +1,152 @@
+"""The drag's cost per evaluation: the generalized-force drag against the spatial-force one it
+replaced (kept in tests/test_wind.py as `SpatialForceDrag`, the reference of its tests).
+
+    python benchmarks/wind.py [--calls 20000]
+
+Printed, in microseconds per call (the least CPU time of 5 repeats of --calls calls, each after a
+change of the plant's state so that nothing is cached; CPU time: the machine may be shared):
+
+  drag output     the drag's output port evaluated on its own diagram (plant, constant wind, drag),
+                  less the same loop evaluating only the plant's velocity kinematics (which the
+                  plant's dynamics compute anyway): the compiled kernel, the spatial forces
+                  (the body-velocity list in, a list of two forces out), and the call of the
+                  plant's Jacobians path alone (`plant_generalized_forces`: the drag's path
+                  before COMPILE_AFTER_CALLS calls and without numba)
+  derivatives     the time derivatives of case A's sampled diagram (diagrams/case_a.yaml):
+                  calm, and with a steady 6 m/s wind (as benchmarks/campaign.py) by the
+                  generalized-force drag and by the spatial-force one, and windy / calm: what
+                  bounds a windy campaign against a calm one (three evaluations per RK3 step)
+
+with the machine and its load average before and after (benchmarks/machine_info.py).
+"""
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from machine_info import load_average, machine
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
+from drake_pfl.model import get_mechanism, make_plant
+from drake_pfl.scenario import load_scenario
+from drake_pfl.systems.wind import AerodynamicDrag, WindConfig, WindWindow
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "tests"))
+from test_wind import SpatialForceDrag, spatial_force_drag_in_the_builder  # noqa: E402
+
+WIND_W = np.array([6.0, 0.0, 0.0])  # [m/s]
+REPEATS = 5
+
+
+def per_call_us(step, calls: int) -> float:
+    """The least over REPEATS of the CPU time per call of step(i), i = 0 .. calls - 1."""
+    times = []
+    for _ in range(REPEATS):
+        start = time.process_time()
+        for i in range(calls):
+            step(i)
+        times.append((time.process_time() - start) / calls)
+    return 1e6 * min(times)
+
+
+def drag_outputs(calls: int) -> dict[str, float]:
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", make_plant(get_mechanism("suspended_platform")))
+    wind = builder.AddNamedSystem("wind", ConstantVectorSource(WIND_W))
+    config = WindConfig()
+    drags = {
+        "compiled kernel": AerodynamicDrag(plant, config),
+        "spatial forces (before)": SpatialForceDrag(plant, config),
+    }
+    for name, drag in drags.items():
+        builder.AddNamedSystem(name, drag)
+        builder.Connect(wind.get_output_port(), drag.get_wind_input_port())
+        if isinstance(drag, AerodynamicDrag):
+            builder.Connect(plant.get_state_output_port(), drag.get_state_input_port())
+        else:
+            builder.Connect(plant.get_body_spatial_velocities_output_port(), drag.get_body_velocities_input_port())
+    kernel = drags["compiled kernel"]
+    if not kernel.use_compiled_kernel():
+        del drags["compiled kernel"]  # numba off or missing
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-1.0, 1.0, (calls, plant.num_positions() + plant.num_velocities()))
+    body = plant.GetBodyByName("load")
+
+    def baseline(i):
+        plant.SetPositionsAndVelocities(plant_context, states[i])
+        plant.EvalBodySpatialVelocityInWorld(plant_context, body)
+
+    def evaluate(drag):
+        port, drag_context = drag.get_output_port(), drag.GetMyContextFromRoot(context)
+
+        def step(i):
+            plant.SetPositionsAndVelocities(plant_context, states[i])
+            plant.EvalBodySpatialVelocityInWorld(plant_context, body)
+            port.Eval(drag_context)
+
+        return step
+
+    def plant_path(i):
+        baseline(i)
+        kernel.forces.plant_generalized_forces(states[i], WIND_W)
+
+    base = per_call_us(baseline, calls)
+    results = {name: per_call_us(evaluate(drag), calls) - base for name, drag in drags.items()}
+    results["plant's Jacobians (the call)"] = per_call_us(plant_path, calls) - base
+    return results
+
+
+def derivatives(calls: int) -> dict[str, float]:
+    calm = load_scenario(REPO / "diagrams" / "case_a.yaml")
+    windy = dataclasses.replace(
+        calm, wind=WindConfig(windows=[WindWindow(start=0.0, end=calm.duration + 1.0, velocity=list(WIND_W))])
+    )
+    diagrams = {"calm": MakeSuspendedPlatformDiagram(calm), "windy": MakeSuspendedPlatformDiagram(windy)}
+    with spatial_force_drag_in_the_builder():
+        diagrams["windy, spatial forces (before)"] = MakeSuspendedPlatformDiagram(windy)
+    rng = np.random.default_rng(1)
+    results = {}
+    for name, diagram in diagrams.items():
+        context = CreateScenarioContext(diagram, calm)
+        for system in diagram.GetSystems():  # the drag as in a run, past its first calls
+            if isinstance(system, AerodynamicDrag):
+                system.use_compiled_kernel()
+        x0 = context.get_continuous_state_vector().CopyToVector()
+        states = x0 + rng.uniform(-0.05, 0.05, (calls, len(x0)))
+        derivative = diagram.AllocateTimeDerivatives()
+
+        def step(i, diagram=diagram, context=context, states=states, derivative=derivative):
+            context.SetContinuousState(states[i])
+            diagram.CalcTimeDerivatives(context, derivative)
+
+        results[name] = per_call_us(step, calls)
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--calls", type=int, default=20000)
+    args = parser.parse_args()
+    print(machine())
+    print(f"load average before: {load_average()}")
+    print(f"\ndrag output, us per call (beyond the plant's velocity kinematics), {args.calls} calls:")
+    for name, us in drag_outputs(args.calls).items():
+        print(f"  {name:28s} {us:7.2f}")
+    print("\ncase A's time derivatives, us per evaluation:")
+    d = derivatives(args.calls)
+    for name, us in d.items():
+        print(f"  {name:32s} {us:7.2f}   ({us / d['calm']:.2f} x calm)")
+    print(f"load average after: {load_average()}")
+
+
+if __name__ == "__main__":
+    main()

@@ -243,8 +243,9 @@ def CraneClosedLoopModes(scenario: Scenario) -> list[SwingMode]:
 
 def AddWind(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, gust: bool = False) -> WindBlock:
     """The scenario's wind and the drag it makes on platform and load, connected to the plant's
-    applied-generalized-force input (the drag reads the plant's state); with `gust`, an extra
-    wind input (`gust_W`, exported by the caller) is added to it."""
+    applied-generalized-force input (the drag reads the plant's state; with wind.drag_update
+    "sampled" through a ZeroOrderHold at the controller's rate); with `gust`, an extra wind input
+    (`gust_W`, exported by the caller) is added to it."""
     source = builder.AddSystem(MakeWindSource(scenario.wind, scenario.duration))
     wind = source.get_output_port()
     gust_input = None
@@ -256,6 +257,12 @@ def AddWind(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, 
     builder.Connect(plant.get_state_output_port(), drag.get_state_input_port())
     builder.Connect(wind, drag.get_wind_input_port())
     forces = drag.get_generalized_forces_output_port()
+    if scenario.wind.drag_update == "sampled":
+        hold = builder.AddNamedSystem(
+            "drag_hold", ZeroOrderHold(1.0 / scenario.controller.rate_hz, plant.num_velocities())
+        )
+        builder.Connect(forces, hold.get_input_port())
+        forces = hold.get_output_port()
     builder.Connect(forces, plant.get_applied_generalized_force_input_port())
     return WindBlock(wind, forces, gust_input)
 

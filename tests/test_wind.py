@@ -14,6 +14,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, Revolut
 from pydrake.systems.framework import LeafSystem
 
 import drake_pfl.builder as builder_module
+from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
+from drake_pfl.checks import Checker, ConfigError
 from drake_pfl.model import LOAD_BODY, PLATFORM_BODY, get_mechanism, make_plant
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import simulate
@@ -21,6 +23,7 @@ from drake_pfl.systems import wind as wind_module
 from drake_pfl.systems.crane import make_crane_plant
 from drake_pfl.systems.wind import (
     AIR_DENSITY,
+    DRAG_UPDATES,
     AerodynamicDrag,
     MakeWindSource,
     Turbulence,
@@ -177,16 +180,17 @@ def test_the_compiled_kernel_gives_the_python_kernels_floats():
     for name, make in PLANTS.items():
         plant = make()
         drag = AerodynamicDrag(plant, WindConfig())
-        assert not drag.evaluates_compiled() and drag.use_compiled_kernel() and drag.evaluates_compiled()
+        assert drag.use_compiled_kernel() and drag.evaluates_compiled()
         rng = np.random.default_rng(6)
         for x in random_states(plant, 6, seed=7):
             w = rng.uniform(-8.0, 8.0, 3)
             assert np.array_equal(drag.generalized_forces(x, w), drag.forces.kernel_generalized_forces(x, w)), name
 
 
-def test_the_drag_takes_up_the_compiled_kernel_after_its_calls_through_the_output_port():
+def test_the_drag_takes_up_the_compiled_kernel_after_its_calls_through_the_output_port(monkeypatch):
     if compiled_drag_kernel() is None:
         pytest.skip("numba kernels are off (DRAKE_PFL_NO_NUMBA) or not installed")
+    monkeypatch.setattr(wind_module, "_COMPILED", {})  # as in a process without a drag before
     plant = PLANTS["suspended_platform"]()
     drag = AerodynamicDrag(plant, WindConfig())
     context = drag.CreateDefaultContext()
@@ -200,6 +204,8 @@ def test_the_drag_takes_up_the_compiled_kernel_after_its_calls_through_the_outpu
         tau = drag.get_generalized_forces_output_port().Eval(context)
     assert drag.evaluates_compiled()
     assert np.abs(tau - first).max() <= 1e-12 * np.abs(first).max()
+    # a later drag of the process starts on the kernel the first one took up
+    assert AerodynamicDrag(plant, WindConfig()).evaluates_compiled()
 
 
 def test_without_numba_the_drag_stays_on_the_plants_jacobians(monkeypatch):
@@ -304,6 +310,48 @@ def test_a_windy_run_equals_the_spatial_force_drags_to_integration_round_off():
     assert np.abs(new.q - old.q).max() <= 1e-9  # measured 1.7e-16 rad
     assert np.abs(new.u - old.u).max() <= 1e-6  # N, N m; measured 1.3e-12
     assert np.abs(new.q - calm.q).max() > 1e-3  # the wind does move the platform
+
+
+def sampled(scenario):
+    return dataclasses.replace(scenario, wind=dataclasses.replace(scenario.wind, drag_update="sampled"))
+
+
+def test_drag_update_is_checked_by_name():
+    with pytest.raises(ConfigError, match=r"field 'wind.drag_update' is 'held'; allowed values: continuous, sampled$"):
+        WindConfig(drag_update="held").check(Checker("scenario").at("wind"))
+    for value in DRAG_UPDATES:
+        WindConfig(drag_update=value).check(Checker("scenario").at("wind"))
+
+
+def test_the_sampled_drag_is_the_drag_at_the_last_controller_sample():
+    from pydrake.systems.analysis import Simulator
+
+    scenario = sampled(windy_case_a())
+    diagram = MakeSuspendedPlatformDiagram(scenario)
+    context = CreateScenarioContext(diagram, scenario)
+    plant, drag = diagram.GetSubsystemByName("plant"), diagram.GetSubsystemByName("aerodynamic_drag")
+    hold = diagram.GetSubsystemByName("drag_hold")
+    assert hold.period() == 1.0 / scenario.controller.rate_hz
+    simulator = Simulator(diagram, context)
+    t_k = 1.0  # a sample inside the wind's window
+    simulator.AdvanceTo(t_k)
+    x_k = plant.get_state_output_port().Eval(plant.GetMyContextFromRoot(context)).copy()
+    expected = drag.generalized_forces(x_k, scenario.wind.windows[0].velocity)
+    simulator.AdvanceTo(t_k + 0.5 / scenario.controller.rate_hz)
+    held = hold.get_output_port().Eval(hold.GetMyContextFromRoot(context))
+    x = plant.get_state_output_port().Eval(plant.GetMyContextFromRoot(context))
+    assert np.abs(held - expected).max() <= 1e-12 * np.abs(expected).max()
+    # and it is not the drag at the present state (the test can fail)
+    now = drag.generalized_forces(x, scenario.wind.windows[0].velocity)
+    assert np.abs(held - now).max() > 1e-9
+
+
+def test_a_sampled_drag_run_stays_near_the_continuous_one():
+    scenario = windy_case_a()
+    continuous, held = simulate(scenario=scenario), simulate(scenario=sampled(scenario))
+    assert continuous.completed and held.completed
+    dq = np.abs(held.q - continuous.q).max()
+    assert 1e-9 < dq < 1e-4  # rad
 
 
 def test_wind_window_timing():

@@ -18,9 +18,14 @@ serial chain from the world to each body (welds, revolute and prismatic joints: 
 frames, axes and coordinate indices, read from the plant by joint: `drag_chain`), verified
 against the plant's own kinematics at construction and compiled (numba,
 drake_pfl/systems/compiled.py; about 1 us of arithmetic). Until it is taken up (after
-COMPILE_AFTER_CALLS calls), without numba, and for a chain with any other joint or one that does
-not verify, the plant evaluates the drag itself: its Jacobians on a private context (about 50
-us a call; the same tau to round-off, ~1e-16 relative). docs/performance.md has the figures.
+COMPILE_AFTER_CALLS calls of a process's first drag, at once by its later ones), without numba,
+and for a chain with any other joint or one that does not verify, the plant evaluates the drag
+itself: its Jacobians on a private context (about 50 us a call; the same tau to round-off,
+~1e-16 relative).
+
+With `WindConfig.drag_update: sampled` the builder holds the drag over each controller period
+(a ZeroOrderHold at controller.rate_hz): one Python evaluation per period instead of three per
+integration step, at a small deviation from the exact drag. docs/performance.md has the figures.
 """
 
 import dataclasses
@@ -46,6 +51,7 @@ from drake_pfl.systems import compiled
 
 AIR_DENSITY = 1.225  # [kg/m^3], sea level, 15 C
 MAX_WIND_SPEED = 100.0  # [m/s]: beyond any storm this machine would fly in
+DRAG_UPDATES = ("continuous", "sampled")  # WindConfig.drag_update
 
 
 @dataclasses.dataclass(kw_only=True)
@@ -86,6 +92,10 @@ class WindConfig:
     platform_drag_area: float = 0.15
     load_drag_area: float = 0.027
     air_density: float = AIR_DENSITY
+    # When the drag is evaluated (DRAG_UPDATES): "continuous" at every derivative evaluation
+    # (exact), or "sampled", held over each controller period (a ZeroOrderHold at
+    # controller.rate_hz: faster, and off by a little, docs/performance.md).
+    drag_update: str = "continuous"
 
     def is_calm(self) -> bool:
         return not self.windows and self.turbulence is None
@@ -98,6 +108,7 @@ class WindConfig:
         c.nonnegative("platform_drag_area", self.platform_drag_area, high=100.0, unit=" m^2")
         c.nonnegative("load_drag_area", self.load_drag_area, high=100.0, unit=" m^2")
         c.positive("air_density", self.air_density, high=10.0, unit=" kg/m^3")
+        c.choice("drag_update", self.drag_update, DRAG_UPDATES)
 
 
 def wind_at(config: WindConfig, t) -> np.ndarray:
@@ -374,8 +385,10 @@ class DragForces(LeafSystem):
         self._kinematics = np.zeros((len(self._bodies), 3 + 3 * self._nv))
         if self._chain is not None and not self._chain_matches_plant():
             self._chain = None
-        self._compiled = None
-        self._compile_countdown = None if self._chain is None else COMPILE_AFTER_CALLS
+        # The compiled kernel at once if this process has it already (an earlier drag took it
+        # up: nothing left to pay), else after COMPILE_AFTER_CALLS calls.
+        self._compiled = None if self._chain is None else _COMPILED.get("drag")
+        self._compile_countdown = None if self._chain is None or self._compiled else COMPILE_AFTER_CALLS
         self._input = self.DeclareVectorInputPort("state_and_wind", self._nq + self._nv + 3)
         self.DeclareVectorOutputPort("generalized_forces", self._nv, self._CalcGeneralizedForces)
 
@@ -390,7 +403,7 @@ class DragForces(LeafSystem):
 
     def evaluates_compiled(self) -> bool:
         """True if the kernel runs compiled (numba): from the COMPILE_AFTER_CALLS-th evaluation
-        on, or after `use_compiled_kernel`."""
+        on, after `use_compiled_kernel`, or from the start once a drag of this process has."""
         return self._compiled is not None
 
     def use_compiled_kernel(self) -> bool:

@@ -353,14 +353,19 @@ def plot_campaign_histograms(rows, path):
         ("response_time_q5_s", "response time q5 [s]"),
     ]
     fig, axes = _subplots(1, len(keys), figsize=(4 * len(keys), 3.2))
+    drawn = []
     for ax, (key, label) in zip(axes, keys):
         groups = [[r[key] for r in rows if r[key] is not None and r["success"] == ok] for ok in (True, False)]
         if any(groups):
             ax.hist(groups, bins=15, stacked=True, color=["tab:green", "tab:red"], label=["success", "failure"])
+            drawn.append(ax)
+        else:  # e.g. every run failed before this figure existed
+            ax.text(0.5, 0.5, "no values", transform=ax.transAxes, ha="center", va="center", color="0.4")
         ax.set_xlabel(label)
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right")
+    if drawn:
+        drawn[0].legend(loc="upper right")
     n, ok = len(rows), sum(r["success"] for r in rows)
     axes[0].set_title(f"{ok} of {n} runs succeeded")
     return _save(fig, path)

@@ -235,7 +235,7 @@ class Outcome:
 
 
 def _check_state(x, t, v_max, n) -> str:
-    """Why the state x at time t is a divergence, or "" (scalar Python: it runs every sample)."""
+    """Why the state x at time t is a divergence, or "" (its message; `advance` screens each sample first)."""
     values = x.tolist()
     if not math.isfinite(sum(values)):  # a sum of finite states this large is a divergence too
         return f"state not finite at t = {t:.4f} s"
@@ -254,51 +254,53 @@ def advance(run: Run, t_final: float) -> Outcome:
     estimate_port = run.station.GetOutputPort("estimate") if "estimate" in run.loggers else None
     n, v_max = scenario.num_joints, scenario.divergence_velocity
     period = 1.0 / scenario.controller.rate_hz
-    watch = {
-        "next_sample": 0.0,
-        "t": 0.0,
-        "short_steps": 0,
-        "wall": time.perf_counter(),
-        "t_wall": 0.0,
-        "outcome": "completed",
-        "reason": "",
-    }
+    watch = {"outcome": "completed", "reason": ""}
+    # The watch's running figures live in closure cells: the monitor runs at every step.
+    next_sample, t_last, short_steps, sample_wall = 0.0, 0.0, 0, time.perf_counter()
     succeeded = EventStatus.Succeeded()
 
     def stop(outcome, reason):
         watch["outcome"], watch["reason"] = outcome, reason
         return EventStatus.ReachedTermination(run.root, reason)
 
+    def diverged(t):
+        """The state at t as a divergence: its reason, or "" (the common case, in few operations)."""
+        values = state_port.Eval(station_context).tolist()
+        speeds = values[n:]
+        if math.isfinite(sum(values)) and max(speeds) <= v_max and min(speeds) >= -v_max:
+            return ""
+        return _check_state(np.asarray(values), t, v_max, n)
+
     def monitor(root_context):
+        nonlocal next_sample, t_last, short_steps, sample_wall
         t = root_context.get_time()
-        step = t - watch["t"]
-        watch["t"] = t
+        step = t - t_last
+        t_last = t
         if step < STALL_STEP_S and t > 0:
-            watch["short_steps"] += 1
-            if watch["short_steps"] >= STALL_STEPS:
+            short_steps += 1
+            if short_steps >= STALL_STEPS:
                 return stop(
                     "stalled",
                     f"integrator stalled at t = {t:.6g} s: {STALL_STEPS} steps in a row "
                     f"shorter than {STALL_STEP_S:g} s",
                 )
         else:
-            watch["short_steps"] = 0
-        if t < watch["next_sample"]:
+            short_steps = 0
+        if t < next_sample:
             if 0 < step < 0.1 * period:  # the integrator is shrinking its steps: watch each one
-                reason = _check_state(state_port.Eval(station_context), t, v_max, n)
+                reason = diverged(t)
                 if reason:
                     return stop("diverged", reason)
-            now = time.perf_counter()
-            if now - watch["wall"] > STALL_WALL_S:
+            if time.perf_counter() - sample_wall > STALL_WALL_S:
                 return stop(
                     "stalled",
                     f"integrator stalled at t = {t:.6g} s: less than one controller period "
                     f"of simulated time in {STALL_WALL_S:g} s of wall time",
                 )
             return succeeded
-        watch["next_sample"] = t + 0.999 * period
-        watch["wall"] = time.perf_counter()
-        reason = _check_state(state_port.Eval(station_context), t, v_max, n)
+        next_sample = t + 0.999 * period
+        sample_wall = time.perf_counter()
+        reason = diverged(t)
         if reason:
             return stop("diverged", reason)
         return succeeded

@@ -11,7 +11,7 @@ its ports. The sampled closed loop:
     plant ─► imus ─► state_estimator (feedback: estimated | observed)
 
 Exported ports (by name; what a caller may use):
-- outputs `state` (the true plant's (q, v)), `wrench` (u as applied to the actuation: held in
+- outputs `state` (the true plant's (q, v)), `wrench` (u as commanded to the actuation: held in
   the sampled loop, so at t_k a logger still sees sample k-1's wrench, except where
   `wrench_output_is_held` says it is not; `simulate` realigns),
   `reference` (q_ref, v_ref; closed loops), `wind_velocity_W` (when the scenario has wind or the
@@ -63,7 +63,7 @@ from drake_pfl.systems.platform_actuation import MakePlatformActuation
 from drake_pfl.systems.sensors import Channel, add_imus
 from drake_pfl.systems.state_estimator import StateEstimator
 from drake_pfl.systems.thrusters import MakeThrusters
-from drake_pfl.systems.wind import AerodynamicDrag, MakeWindSource
+from drake_pfl.systems.wind import AerodynamicDrag, MakeWindSource, WindConfig
 
 LOOPS = ("sampled", "continuous", "open")
 THRUSTER_OUTPUTS = ("thrust", "thrust_command", "u_realized")
@@ -201,7 +201,8 @@ def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
     rest at its start and the chain at rest on the set point: the chain's, the drive's (two per axis,
     near -2 pi bandwidth_hz), the motors' with thrusters, and the drive PidController's two
     integrator states (at 0: ki = 0); sorted by real part. The move is delayed past t = 0, so
-    the command (and the feed-forward) is at rest there."""
+    the command (and the feed-forward) is at rest there; the air is still (a wind's drag is no
+    part of the loop's modes, and `Linearize` cannot differentiate it)."""
     from pydrake.systems.framework import InputPortSelection, OutputPortSelection
     from pydrake.systems.primitives import Linearize
 
@@ -211,6 +212,7 @@ def CraneClosedLoopPoles(scenario: Scenario) -> np.ndarray:
     at_rest = dataclasses.replace(
         scenario,
         shaping=InputShaping(),
+        wind=WindConfig(),
         trolley_move=dataclasses.replace(move, start_time=max(move.start_time, 1.0)),
         duration=max(scenario.duration, move.start_time + 1.0),
         # At rest on the set point (q3 may be nonzero; the plumb set point of no acceleration

@@ -17,9 +17,9 @@ def run(diagrams_dir, name, mode, **changes):
     return simulate(scenario=dataclasses.replace(s, **changes))
 
 
-def SLOW(name):
+def SLOW(name, *extra):
     """A 30 s run of the full model: a long study (reproduce checks the same claims in CI)."""
-    return pytest.param(name, None, marks=pytest.mark.slow, id=name)
+    return pytest.param(name, None, *extra, marks=pytest.mark.slow, id=name)
 
 
 # The planar model's runs in the default suite are shortened (the shipped 30 s in the slow
@@ -38,8 +38,12 @@ def test_pfl_with_coupling_converges(diagrams_dir, name, duration):
     assert np.abs(r.q[0]).max() >= 0.2
 
 
-@pytest.mark.parametrize("name, duration", [SLOW("case_a"), SLOW("case_b"), ("planar_2dof", 10.0)])
-def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name, duration):
+# The planar run's cable keeps 0.2676 rad peak to peak over [5, 10] s as over [25, 30] s (undamped):
+# a bound just below it, so that a swing decaying even over tens of seconds fails in 10 s.
+@pytest.mark.parametrize(
+    "name, duration, min_swing", [SLOW("case_a", 0.05), SLOW("case_b", 0.05), ("planar_2dof", 10.0, 0.25)]
+)
+def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name, duration, min_swing):
     r = run(diagrams_dir, name, "pfl_s", **({} if duration is None else {"duration": duration}))
     assert r.completed, r.reason
     assert r.t[-1] == pytest.approx(duration or 30.0)
@@ -47,7 +51,7 @@ def test_standard_pfl_settles_the_load_but_not_the_cable(diagrams_dir, name, dur
     last = r.t >= r.t[-1] - 5.0
     assert np.abs(r.q[last, ny:]).max() < 1e-3  # q4, q5 settle
     swing = np.ptp(r.q[last, :nc], axis=0)  # q1, q2 keep oscillating
-    assert swing.min() > 0.05
+    assert swing.min() > min_swing
 
 
 @pytest.mark.slow  # a 30 s run (reproduce checks it too)

@@ -820,6 +820,24 @@ def test_closed_loop_modes_with_a_yaw_set_point():
     assert mode_yawed.damping_ratio == pytest.approx(mode.damping_ratio, rel=1e-9)
 
 
+def test_closed_loop_modes_in_a_wind_are_those_of_still_air():
+    """A windy crane scenario's closed-loop shaper is designed in still air (the drag is no part
+    of the loop's modes and `Linearize` cannot differentiate it): its diagram builds and the mode
+    is the calm one, for the exact drag and the sampled one."""
+    from drake_pfl.builder import CraneClosedLoopModes
+    from drake_pfl.systems.wind import WindConfig, WindWindow
+
+    s = load_scenario("crane_closed_loop_shaped_pfl_c")
+    (calm,) = CraneClosedLoopModes(s)
+    for update in ("continuous", "sampled"):
+        windy = dataclasses.replace(
+            s, wind=WindConfig(windows=[WindWindow(start=0.0, end=5.0, velocity=[4.0, 0.0, 0.0])], drag_update=update)
+        )
+        (mode,) = CraneClosedLoopModes(windy)
+        assert mode == calm
+        assert trolley_command(windy).shaper == trolley_command(s).shaper
+
+
 def test_a_shaper_for_the_closed_loop_leaves_pfl_c_a_smaller_residual_than_one_for_the_passive_chain():
     """PFL-C not told the acceleration, the 5 m move, residual over 2.5 s after the stop: the ZV
     shaper of the closed loop's mode leaves less than 0.35 of what the passive chain's two-mode

@@ -571,6 +571,36 @@ def test_logged_wrench_and_thrust_command_are_those_of_the_sample(feedback):
     assert np.abs(r.u[1] - r.u[0]).max() > 1e-3  # consecutive samples differ: a shift would show
 
 
+@pytest.mark.parametrize("feedback", ["true_state", "estimated"])
+def test_a_stopped_thruster_run_has_one_length_for_every_log(feedback):
+    """A run that diverges early: t, u, thrust, thrust_command and u_realized all end at the same
+    sample (held and unheld logs alike)."""
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.studies.simulate import simulate
+
+    s = load_scenario("case_a_thrusters")
+    s.feedback, s.divergence_velocity = feedback, 0.5
+    r = simulate(scenario=s, t_final=1.0)
+    assert r.outcome == "diverged" and 2 < len(r.t) < 1000, (r.outcome, len(r.t))
+    rec = r.thrusters
+    assert len(r.u) == len(rec.thrust) == len(rec.thrust_command) == len(rec.u_realized) == len(r.t)
+
+
+def test_without_motor_lag_the_logged_thrust_is_the_samples_limited_command():
+    """time_constant 0: the thrust is the held command, limited, logged a sample late and realigned;
+    with limits that never bind the realized wrench is the commanded one (no one-sample shift)."""
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.studies.simulate import simulate
+
+    s = load_scenario("case_a_thrusters")
+    s.thrusters.time_constant, s.thrusters.max_thrust = 0.0, HUGE
+    r = simulate(scenario=s, t_final=0.05)
+    rec = r.thrusters
+    np.testing.assert_allclose(rec.thrust, np.clip(rec.thrust_command, 0.0, HUGE), atol=1e-12)
+    np.testing.assert_allclose(rec.u_realized, r.u, rtol=1e-9, atol=1e-9 * np.abs(r.u).max())
+    assert np.abs(r.u[1:] - r.u[:-1]).max() > 1.0  # a shift by one sample would show
+
+
 # Meshcat: the thrust arrows (and no wind arrow without wind).
 class SpyMeshcat:
     """Records what the overlay sends: the objects set and each path's last transform and

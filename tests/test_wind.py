@@ -116,6 +116,7 @@ def test_generalized_drag_equals_the_spatial_forces_at_random_states(name):
 def test_the_chain_kernel_has_the_plants_body_origins_and_jacobians(name):
     plant = PLANTS[name]()
     drag = AerodynamicDrag(plant, WindConfig())
+    assert drag.uses_chain_kernel()  # else body_kinematics is the plant's own
     context = plant.CreateDefaultContext()
     world = plant.world_frame()
     for x in random_states(plant, 6, seed=5):
@@ -127,6 +128,19 @@ def test_the_chain_kernel_has_the_plants_body_origins_and_jacobians(name):
             )
             assert np.abs(p[i] - plant.EvalBodyPoseInWorld(context, body).translation()).max() < 1e-12
             assert np.abs(J[i] - J_drake).max() < 1e-12
+
+
+def test_a_state_that_is_not_finite_gives_a_drag_that_is_not_finite_on_the_plants_path():
+    """The plant's path refuses a non-finite state with an abort (SystemExit), which no caller
+    could catch as a divergence: the drag is NaN instead, which the plant reports as an error."""
+    plant = PLANTS["suspended_platform"]()
+    drag = AerodynamicDrag(plant, WindConfig())
+    x = np.zeros(plant.num_positions() + plant.num_velocities())
+    assert np.isfinite(drag.forces.plant_generalized_forces(x, np.array([3.0, 0.0, 0.0]))).all()
+    x[6] = np.nan
+    assert np.isnan(drag.forces.plant_generalized_forces(x, np.array([3.0, 0.0, 0.0]))).all()
+    x[6] = 0.0
+    assert np.isnan(drag.forces.plant_generalized_forces(x, np.array([np.inf, 0.0, 0.0]))).all()
 
 
 def test_hanging_still_in_a_steady_wind_the_cables_feel_their_lengths_times_the_drag():

@@ -327,6 +327,8 @@ def advance(run: Run, t_final: float) -> Outcome:
                 f"the plant reached a singular configuration at t = {context.get_time():.4f} s "
                 f"(e.g. q2 = +-pi/2, where the swing joints of cable 1 align): {text}",
             )
+        elif "Detected NaN in applied" in text:  # a force from a state gone non-finite mid-step
+            stop("diverged", f"the state is not finite inside the step at t = {context.get_time():.4f} s: {text}")
         elif text.startswith("StateEstimator"):
             stop("estimator_failed", f"stopped at t = {context.get_time():.4f} s: {text}")
         elif _is_integrator_failure(text):
@@ -387,6 +389,11 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
         P = covariance_log.data().T[1:].reshape(-1, 2 * n, 2 * n)
         skipped = int(station.GetOutputPort("skipped_samples").Eval(station_context)[0])
     lengths = [len(state.sample_times()), len(u)] + ([len(x_hat)] if has_estimator else [])
+    if "thrust" in run.loggers:
+        thrust_command = held("thrust_command")
+        # Without a motor lag the thrust is the held command, limited: logged a sample late too.
+        thrust = log("thrust").data().T if scenario.thrusters.has_motor_lag() else held("thrust")
+        lengths += [len(thrust_command), len(thrust)]
     m = min(lengths)
     t, x, u = state.sample_times()[:m], state.data().T[:m], u[:m]
     if "reference" in run.loggers:
@@ -406,12 +413,14 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
     thrusters = None
     if "thrust" in run.loggers:
         k = len(t)
-        thrust = log("thrust").data().T[:k]
+        if m == 0:  # nothing logged: the one sample has no thrusts either
+            thrust = thrust_command = np.full((1, scenario.thrusters.count), np.nan)
+        thrust, thrust_command = thrust[:k], thrust_command[:k]
         thrusters = ThrusterRecord(
             config=scenario.thrusters,
             t=t,
             thrust=thrust,
-            thrust_command=held("thrust_command")[:k],
+            thrust_command=thrust_command,
             u_realized=realized_wrench(scenario.thrusters, scenario.model, x[:k, :n], thrust),
         )
     return SimulationResult(

@@ -30,7 +30,8 @@ THRUST_COLOR = Rgba(0.15, 0.75, 0.3, 0.9)
 
 
 class MeshcatOverlay(LeafSystem):
-    """Input ports `body_poses` (the plant's), `wrench` (u, as applied), with wind
+    """Input ports `body_poses` (the plant's), `wrench` (u: the held wrench, or with the thrusters on
+    true state the controller's wrench at the frame's time, which they sample at each t_k), with wind
     `wind_velocity_W`, with thrusters `thrust` (N per thruster, the realized thrusts)."""
 
     def __init__(

@@ -96,6 +96,10 @@ class ThrustersConfig:
     motor_efficiency: float = 0.8  # [-] motor and ESC together
     air_density: float = AIR_DENSITY  # [kg/m^3]
 
+    def has_motor_lag(self) -> bool:
+        """A first-order lag between command and thrust (else the thrust is the limited command)."""
+        return self.time_constant > 0.0
+
     def check(self, c: Checker) -> None:
         c.integer("count", self.count, low=1)
         n = self.count
@@ -847,7 +851,7 @@ def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | 
     # allocation in a publish at t_k instead would see the inputs before that instant's
     # unrestricted updates, e.g. the sensors' noise, not the ones the hold sampled).
     builder.ExportOutput(command, "thrust_command")
-    if config.time_constant > 0.0:
+    if config.has_motor_lag():
         lag = builder.AddNamedSystem("motor_lag", FirstOrderLowPassFilter(config.time_constant, N))
         builder.Connect(command, lag.get_input_port())
         command = lag.get_output_port()

@@ -20,7 +20,7 @@ against the plant's own kinematics at construction and compiled (numba,
 drake_pfl/systems/compiled.py; about 1 us of arithmetic). Until it is taken up (after
 COMPILE_AFTER_CALLS calls of a process's first drag, at once by its later ones), without numba,
 and for a chain with any other joint or one that does not verify, the plant evaluates the drag
-itself: its Jacobians on a private context (about 50 us a call; the same tau to round-off,
+itself: its Jacobians on a private context (slower: docs/performance.md; the same tau to round-off,
 ~1e-16 relative).
 
 With `WindConfig.drag_update: sampled` the builder holds the drag over each controller period
@@ -444,8 +444,12 @@ class DragForces(LeafSystem):
 
     def plant_generalized_forces(self, x, w) -> np.ndarray:
         """tau = sum_B J_vBo^T F_B from the plant's own Jacobians on a private context (the path
-        without a compiled kernel: about 45 us a call)."""
+        without a compiled kernel; its cost is in docs/performance.md). A state or wind that is not
+        finite gives a drag that is not finite (the plant refuses it as a divergence would show),
+        not the plant's abort on a non-finite state."""
         x, w = np.asarray(x, float), np.asarray(w, float)
+        if not (np.isfinite(x).all() and np.isfinite(w).all()):
+            return np.full(self._nv, np.nan)
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
         v = x[self._nq :]
         tau = np.zeros(self._nv)

@@ -671,6 +671,8 @@ def _run_in(out, path, config, base, texts, workers, scheduler, limit, progress,
         elif todo:
             _run_local(texts, todo, workers, record)
     except KeyboardInterrupt:
+        # Counted from the file: a Ctrl-C between a row's write and its count must not miscount.
+        done = sum(r["run"] < config.runs for r in read_results(results_csv))
         progress(f"campaign: interrupted; {done} of {total} runs are in {results_csv}: run it again to resume")
         raise
     rows = [r for r in read_results(results_csv) if r["run"] < config.runs]

@@ -19,6 +19,21 @@ import warnings
 COMPILE_AFTER_CALLS = 2000
 
 
+class Countdown:
+    """The calls of a system's Python path left before it takes up its compiled kernel: `due()`
+    counts one call and is True at the call that reaches zero (the system then takes the kernel
+    up and drops its countdown)."""
+
+    __slots__ = ("left",)
+
+    def __init__(self, calls: int = COMPILE_AFTER_CALLS):
+        self.left = calls
+
+    def due(self) -> bool:
+        self.left -= 1
+        return self.left == 0
+
+
 def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, **options):
     """The compiled `function` (numba.njit(cache=True, **options)), kept in `cache[key]` (the
     owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of

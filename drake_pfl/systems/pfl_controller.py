@@ -578,7 +578,7 @@ def PflController_(T):
             self._compiled = None
             fit = self._jacobian_fit
             self._compile_countdown = (
-                COMPILE_AFTER_CALLS
+                compiled.Countdown(COMPILE_AFTER_CALLS)
                 if (ny, self._nc) == (3, 2)
                 and fit is not None
                 and fit[0] is not None
@@ -671,10 +671,9 @@ def PflController_(T):
         def _calc_wrench_lean(self, x, x_ref, a_W=None):
             if self._compiled is not None:
                 return self._calc_wrench_compiled(x, x_ref, a_W)
-            if self._compile_countdown is not None:
-                self._compile_countdown -= 1
-                if self._compile_countdown <= 0 and self.use_compiled_kernel():
-                    return self._calc_wrench_compiled(x, x_ref, a_W)
+            countdown = self._compile_countdown
+            if countdown is not None and countdown.due() and self.use_compiled_kernel():
+                return self._calc_wrench_compiled(x, x_ref, a_W)
             return self._calc_wrench_python(x, x_ref, a_W)
 
         def _calc_wrench_python(self, x, x_ref, a_W=None):

@@ -162,7 +162,7 @@ class StateEstimator(LeafSystem):
         # The compiled update (numba, `_ekf_kernel`), taken up after COMPILE_AFTER_SAMPLES
         # samples or by `use_compiled_kernel`; None: the numpy path.
         self._kernel = None
-        self._kernel_countdown = COMPILE_AFTER_SAMPLES
+        self._kernel_countdown = compiled.Countdown(COMPILE_AFTER_SAMPLES)
         # The unit wrenches of the Jacobian refresh: u = 0, then each e_i.
         self._basis_wrenches = [u * AutoDiffXd(1.0) for u in np.vstack((np.zeros(nu), np.eye(nu)))]
         self._wrench_coefficients = np.ones(1 + nu)  # w = [1, u]: [F | H](x, u) = w @ basis
@@ -250,7 +250,7 @@ class StateEstimator(LeafSystem):
     def use_compiled_kernel(self) -> bool:
         """Takes up the compiled update now (numba: compiled, or loaded from its cache) for
         the common case (every channel sampled at every step); True if it is in use."""
-        self._kernel_countdown = 0
+        self._kernel_countdown = None
         if self._kernel is None and self._every_channel_every_sample:
             self._kernel = compiled_ekf_kernel()
         return self._kernel is not None
@@ -311,10 +311,9 @@ class StateEstimator(LeafSystem):
             basis = self._jacobian_basis(x)
         else:
             basis = state.value(self._basis_index).reshape(1 + self._nu, -1)
-        if self._every_channel_every_sample and self._kernel_countdown > 0:
-            self._kernel_countdown -= 1
-            if self._kernel_countdown == 0:
-                self.use_compiled_kernel()
+        countdown = self._kernel_countdown
+        if self._every_channel_every_sample and countdown is not None and countdown.due():
+            self.use_compiled_kernel()
         if self._kernel is not None and self._every_channel_every_sample and math.isfinite(sum(y.tolist())):
             # The common case compiled: every channel due and finite.
             x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, self._h(x), k > 0)

@@ -599,7 +599,7 @@ def ThrustAllocation_(T):
             # form), taken up after COMPILE_AFTER_CALLS calls or by `use_compiled_kernel`.
             self._compiled = None
             self._compile_countdown = (
-                COMPILE_AFTER_CALLS
+                compiled.Countdown(COMPILE_AFTER_CALLS)
                 if self._yaw is not None and self._allocator.has_closed_form and self._components == (0, 1, 2)
                 else None
             )
@@ -716,10 +716,9 @@ def ThrustAllocation_(T):
 
         def _thrust_command_floats(self, u, x):
             """CalcThrustCommand's float path for float arrays u and x."""
-            if self._compiled is None and self._compile_countdown is not None:
-                self._compile_countdown -= 1
-                if self._compile_countdown <= 0:
-                    self.use_compiled_kernel()
+            countdown = self._compile_countdown
+            if countdown is not None and countdown.due():
+                self.use_compiled_kernel()
             if self._compiled is not None:
                 yaw = self._yaw
                 angle = yaw.offset if yaw.position is None else yaw.offset + yaw.sign * x.item(yaw.position)

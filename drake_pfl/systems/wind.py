@@ -388,7 +388,8 @@ class DragForces(LeafSystem):
         # The compiled kernel at once if this process has it already (an earlier drag took it
         # up: nothing left to pay), else after COMPILE_AFTER_CALLS calls.
         self._compiled = None if self._chain is None else _COMPILED.get("drag")
-        self._compile_countdown = None if self._chain is None or self._compiled else COMPILE_AFTER_CALLS
+        waits = self._chain is not None and self._compiled is None
+        self._compile_countdown = compiled.Countdown(COMPILE_AFTER_CALLS) if waits else None
         self._input = self.DeclareVectorInputPort("state_and_wind", self._nq + self._nv + 3)
         self.DeclareVectorOutputPort("generalized_forces", self._nv, self._CalcGeneralizedForces)
 
@@ -459,10 +460,9 @@ class DragForces(LeafSystem):
 
     def _evaluate(self, u, tau):
         """tau[:] = the drag at u = (q, v, w_W)."""
-        if self._compiled is None and self._compile_countdown is not None:
-            self._compile_countdown -= 1
-            if self._compile_countdown <= 0:
-                self.use_compiled_kernel()
+        countdown = self._compile_countdown
+        if countdown is not None and countdown.due():
+            self.use_compiled_kernel()
         if self._compiled is not None:
             self._compiled(u, self._chain, self._kinematics, tau)
         else:

@@ -379,7 +379,8 @@ def plot_motor_lag_sweep(sweeps, path, *, title="PFL-C on the thrusters: stabili
     for gains, (taus, max_real, largest) in sweeps.items():
         taus = np.asarray(taus, dtype=float)
         shown = taus > 0
-        label = f"{gains} gains" + ("" if largest is None else f" (stable up to {largest:g} s)")
+        # The grid's last stable point, not the crossing itself (which lies before the next point).
+        label = f"{gains} gains" + ("" if largest is None else f" (stable at each tried up to {largest:.3g} s)")
         ax.semilogx(taus[shown], max_real[shown], "o-", label=label)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("motor time constant [s]")

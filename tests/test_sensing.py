@@ -164,6 +164,40 @@ def test_same_seed_same_noise_other_seed_other_noise():
     assert 0.02 < np.std(a[:, 0]) < 0.2
 
 
+def test_white_noise_bias_and_bias_walk_land_on_their_own_channels():
+    """Each channel gets its own terms, and only those: a constant bias exactly, white noise of
+    its standard deviation, a bias walk whose increments have its size, none at all exactly the
+    clean reading (the terms of every channel are summed by one Adder)."""
+    T, sigma_walk, bias = 1e-3, 0.01, [0.1, -0.2, 0.3]
+    sensors = SensorsConfig(
+        platform_imu=ImuConfig(
+            accelerometer=SensorNoise(white_std=0.066, bias=bias),
+            gyroscope=SensorNoise(bias_random_walk=sigma_walk),
+            magnetometer=SensorNoise(),
+        ),
+        load_imu=ImuConfig(accelerometer=SensorNoise(bias=[-0.5, 0.0, 0.5]), gyroscope=SensorNoise(white_std=0.0039)),
+    )
+    noisy, context, _, names = imu_diagram(sensors, with_noise=True)
+    noisy.SetRandomContext(context, RandomGenerator(5))
+    clean, clean_context, _, _ = imu_diagram(sensors)
+    simulator = Simulator(noisy, context)
+    noise = []
+    for k in range(400):
+        simulator.AdvanceTo(k * T + T / 2)
+        noise.append(noisy.GetOutputPort("y").Eval(context) - clean.GetOutputPort("y").Eval(clean_context))
+    noise = np.array(noise).reshape(400, len(names), 3)
+    channel = {name: noise[:, i] for i, name in enumerate(names)}
+    np.testing.assert_array_equal(channel["platform_magnetometer"], 0.0)
+    np.testing.assert_allclose(channel["load_accelerometer"], np.tile([-0.5, 0.0, 0.5], (400, 1)), rtol=0, atol=1e-15)
+    white = channel["platform_accelerometer"] - bias
+    assert np.abs(white.mean(axis=0)).max() < 0.02 and 0.055 < white.std() < 0.077
+    assert 0.0033 < channel["load_gyroscope"].std() < 0.0046
+    # Between sample midpoints the walk integrates half of two held samples: std sigma sqrt(T / 2).
+    steps = np.diff(channel["platform_gyroscope"], axis=0)
+    assert 0.85 < steps.std() / (sigma_walk * np.sqrt(T / 2)) < 1.15
+    assert np.abs(channel["platform_gyroscope"][0]).max() < 5 * sigma_walk * np.sqrt(T)
+
+
 def test_paper_noise_preset_is_unit_variance_on_the_accelerometers():
     imus = SensorsConfig(noise="paper").effective_imus()
     assert imus["platform"].accelerometer.white_std == 1.0 and imus["load"].accelerometer.white_std == 1.0

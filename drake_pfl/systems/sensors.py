@@ -254,41 +254,73 @@ def add_imus(builder, plant, config: SensorsConfig, *, with_noise: bool = True):
         if ch.kind != "magnetometer":
             builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
             builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
-        port = sensor.get_output_port()
-        if with_noise:
-            port = _add_noise(builder, name, port, ch)
-        ports.append(port)
-    mux = builder.AddNamedSystem("imu_measurements", Multiplexer([3] * len(ports)))
+        ports.append(sensor.get_output_port())
+    clean = _mux(builder, "imu_measurements", ports)
+    if not with_noise:
+        return clean, channels
+    return _add_noise(builder, clean, channels), channels
+
+
+def _mux(builder, name, ports):
+    mux = builder.AddNamedSystem(name, Multiplexer([3] * len(ports)))
     for i, port in enumerate(ports):
         builder.Connect(port, mux.get_input_port(i))
-    return mux.get_output_port(), channels
+    return mux.get_output_port()
 
 
-def _add_noise(builder, name, clean_port, ch: Channel):
-    n = ch.noise
-    terms = [clean_port]
-    period = 1.0 / ch.rate_hz
-    if n.white_std > 0:
-        white = builder.AddNamedSystem(f"{name}_white_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
-        scale = builder.AddNamedSystem(f"{name}_white_std", Gain(n.white_std, 3))
-        builder.Connect(white.get_output_port(), scale.get_input_port())
+def _add_noise(builder, clean, channels: list[Channel]):
+    """The noisy measurement vector: clean + white + bias + bias walk, each term one vector over
+    every channel (zeros where a channel has none of it), added by one `Adder`. Per channel,
+    a seeded unit Gaussian `RandomSource` (3, at the channel's rate) scaled by the white-noise
+    standard deviation (one `Gain` for all channels), and a second one scaled and integrated
+    (an `Integrator` per channel) for the bias walk; the sources
+    are added in channel order, white before walk, which fixes their seeds in the diagram's
+    random context. The sum per entry is the same as a channel's own chain of Gain and Adder
+    (0 + clean + white + bias + walk), to the bit."""
+    n = len(channels)
+    zero = None
+
+    def zeros():
+        nonlocal zero
+        if zero is None:
+            zero = builder.AddNamedSystem("imu_no_noise", ConstantVectorSource(np.zeros(3))).get_output_port()
+        return zero
+
+    white_ports, walk_ports = [], []
+    white_std = np.zeros(3 * n)
+    for i, ch in enumerate(channels):
+        name, noise, period = f"{ch.imu}_{ch.kind}", ch.noise, 1.0 / ch.rate_hz
+        white = walk = None
+        if noise.white_std > 0:
+            source = RandomSource(RandomDistribution.kGaussian, 3, period)
+            white = builder.AddNamedSystem(f"{name}_white_noise", source).get_output_port()
+            white_std[3 * i : 3 * i + 3] = noise.white_std
+        if noise.bias_random_walk > 0:
+            source = builder.AddNamedSystem(
+                f"{name}_bias_walk_noise", RandomSource(RandomDistribution.kGaussian, 3, period)
+            )
+            # Unit-variance samples held for `period`, scaled by sigma / sqrt(period) and
+            # integrated: the bias changes by sigma sqrt(period) N(0, 1) per sample.
+            scale = builder.AddNamedSystem(f"{name}_bias_walk_std", Gain(noise.bias_random_walk / np.sqrt(period), 3))
+            integrate = builder.AddNamedSystem(f"{name}_bias_walk", Integrator(3))
+            builder.Connect(source.get_output_port(), scale.get_input_port())
+            builder.Connect(scale.get_output_port(), integrate.get_input_port())
+            walk = integrate.get_output_port()
+        white_ports.append(white)
+        walk_ports.append(walk)
+    terms = [clean]
+    if white_std.any():
+        scale = builder.AddNamedSystem("imu_white_std", Gain(white_std))
+        builder.Connect(_mux(builder, "imu_white_noise", [p or zeros() for p in white_ports]), scale.get_input_port())
         terms.append(scale.get_output_port())
-    if any(n.bias):
-        terms.append(
-            builder.AddNamedSystem(f"{name}_bias", ConstantVectorSource(np.asarray(n.bias, float))).get_output_port()
-        )
-    if n.bias_random_walk > 0:
-        walk = builder.AddNamedSystem(f"{name}_bias_walk_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
-        # Unit-variance samples held for `period`, scaled by sigma / sqrt(period) and
-        # integrated: the bias changes by sigma sqrt(period) N(0, 1) per sample.
-        scale = builder.AddNamedSystem(f"{name}_bias_walk_std", Gain(n.bias_random_walk / np.sqrt(period), 3))
-        integrate = builder.AddNamedSystem(f"{name}_bias_walk", Integrator(3))
-        builder.Connect(walk.get_output_port(), scale.get_input_port())
-        builder.Connect(scale.get_output_port(), integrate.get_input_port())
-        terms.append(integrate.get_output_port())
+    bias = np.concatenate([np.asarray(ch.noise.bias, float) for ch in channels])
+    if bias.any():
+        terms.append(builder.AddNamedSystem("imu_bias", ConstantVectorSource(bias)).get_output_port())
+    if any(walk_ports):
+        terms.append(_mux(builder, "imu_bias_walk", [p or zeros() for p in walk_ports]))
     if len(terms) == 1:
-        return clean_port
-    adder = builder.AddNamedSystem(f"{name}_noisy", Adder(len(terms), 3))
+        return clean
+    adder = builder.AddNamedSystem("imu_noisy_measurements", Adder(len(terms), 3 * n))
     for i, port in enumerate(terms):
         builder.Connect(port, adder.get_input_port(i))
     return adder.get_output_port()

@@ -46,6 +46,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_pfl.model import add_mechanism, apply_plant_parameters, make_plant
 from drake_pfl.scenario import Scenario
+from drake_pfl.systems.chain_model import ChainModel
 from drake_pfl.systems.crane import (
     AddCraneDrive,
     AddJointStateSelector,
@@ -59,7 +60,7 @@ from drake_pfl.systems.crane import (
 )
 from drake_pfl.systems.meshcat_overlay import MeshcatOverlay
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES, PflController
-from drake_pfl.systems.platform_actuation import MakePlatformActuation
+from drake_pfl.systems.platform_actuation import MakePlatformActuation, propeller_infos
 from drake_pfl.systems.sensors import Channel, add_imus
 from drake_pfl.systems.state_estimator import StateEstimator
 from drake_pfl.systems.thrusters import MakeThrusters
@@ -376,6 +377,14 @@ def MakeEstimatorModel(scenario: Scenario) -> Diagram:
     return diagram
 
 
+def MakeEstimatorChainModel(model: Diagram, scenario: Scenario) -> ChainModel | None:
+    """The estimator's model (MakeEstimatorModel) as one compiled function of its plant's chain,
+    its actuation's propellers and its IMUs (drake_pfl/systems/chain_model.py), or None when its
+    plant is not a chain that module writes."""
+    plant = GetPlant(model)
+    return ChainModel.from_plant(plant, propeller_infos(plant, scenario.mechanism), scenario.sensors)
+
+
 def AddStateEstimator(
     builder: DiagramBuilder, scenario: Scenario, *, measurement: OutputPort, wrench: OutputPort
 ) -> EstimatorBlock:
@@ -387,10 +396,16 @@ def AddStateEstimator(
             scenario.v0() if est.initial_v is None else np.asarray(est.initial_v, float),
         )
     )
+    model = MakeEstimatorModel(scenario)
     estimator = builder.AddNamedSystem(
         ESTIMATOR,
         StateEstimator(
-            MakeEstimatorModel(scenario), scenario.sensors, est, period=1.0 / scenario.controller.rate_hz, x0=x0
+            model,
+            scenario.sensors,
+            est,
+            period=1.0 / scenario.controller.rate_hz,
+            x0=x0,
+            chain_model=MakeEstimatorChainModel(model, scenario),
         ),
     )
     builder.Connect(measurement, estimator.get_measurement_input_port())

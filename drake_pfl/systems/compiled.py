@@ -14,6 +14,7 @@ seconds, once per installation), which a short run (or a `Linearize`) would not 
 """
 
 import os
+import types
 import warnings
 
 COMPILE_AFTER_CALLS = 2000
@@ -34,23 +35,29 @@ class Countdown:
         return self.left == 0
 
 
-def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, **options):
+def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, helpers=(), **options):
     """The compiled `function` (numba.njit(cache=True, **options)), kept in `cache[key]` (the
     owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of
     the types the system calls it with. `what` and `fallback` name it in the warning, e.g.
-    "PflController: the compiled kernel" and "Python"."""
+    "PflController: the compiled kernel" and "Python". `helpers`: plain functions of the same
+    module that `function` calls; they are compiled with it (the module's own functions
+    stay plain Python for its uncompiled path)."""
     if key not in cache:
-        cache[key] = _compile(function, warm_up_args, what, fallback, options)
+        cache[key] = _compile(function, warm_up_args, what, fallback, helpers, options)
     return cache[key]
 
 
-def _compile(function, warm_up_args, what, fallback, options):
+def _compile(function, warm_up_args, what, fallback, helpers, options):
     if os.environ.get("DRAKE_PFL_NO_NUMBA"):
         return None
     try:
         import numba
     except ImportError:
         return None
+    if helpers:  # the same code, seeing compiled helpers under the helpers' names
+        scope = dict(function.__globals__)
+        scope.update({h.__name__: numba.njit(h) for h in helpers})
+        function = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__)
     kernel = numba.njit(cache=True, **options)(function)
     try:  # compiles (or loads) it for the argument types of the system's calls
         kernel(*warm_up_args())

@@ -30,10 +30,9 @@ _R_CP = {
 }
 
 
-def MakePlatformActuation(plant, mechanism):
-    """A Diagram named `platform_actuation` with input ports `wrench` (u) and
-    `body_poses` (the plant's), and output port `spatial_forces` (for the plant's
-    applied_spatial_force input)."""
+def propeller_infos(plant, mechanism) -> list[PropellerInfo]:
+    """One Drake `PropellerInfo` per component of u (the mechanism's order): what
+    `MakePlatformActuation` applies (see the module docstring)."""
     C = plant.GetFrameByName(WRENCH_FRAME)
     X_BC = C.GetFixedPoseInBodyFrame()
     platform = plant.GetBodyByName(PLATFORM_BODY)
@@ -45,8 +44,15 @@ def MakePlatformActuation(plant, mechanism):
         else:
             X_BP = X_BC @ RigidTransform(_R_CP[component], np.zeros(3))
             infos.append(PropellerInfo(C.body().index(), X_BP, thrust_ratio=1.0, moment_ratio=0.0))
+    return infos
+
+
+def MakePlatformActuation(plant, mechanism):
+    """A Diagram named `platform_actuation` with input ports `wrench` (u) and
+    `body_poses` (the plant's), and output port `spatial_forces` (for the plant's
+    applied_spatial_force input)."""
     builder = DiagramBuilder()
-    thrusters = builder.AddNamedSystem("thrusters", Propeller(infos))
+    thrusters = builder.AddNamedSystem("thrusters", Propeller(propeller_infos(plant, mechanism)))
     builder.ExportInput(thrusters.get_command_input_port(), "wrench")
     builder.ExportInput(thrusters.get_body_poses_input_port(), "body_poses")
     builder.ExportOutput(thrusters.get_spatial_forces_output_port(), "spatial_forces")

@@ -170,7 +170,7 @@ def measurement_channels(config: SensorsConfig) -> list[Channel]:
     return channels
 
 
-_BODY_OF_IMU = {"platform": PLATFORM_BODY, "load": LOAD_BODY}
+BODY_OF_IMU = {"platform": PLATFORM_BODY, "load": LOAD_BODY}
 
 
 @TemplateSystem.define("ZeroMotion_", T_list=(float, AutoDiffXd))
@@ -240,7 +240,7 @@ def add_imus(builder, plant, config: SensorsConfig, *, with_noise: bool = True):
     ports = []
     for ch in channels:
         imu = imus[ch.imu]
-        body = plant.GetBodyByName(_BODY_OF_IMU[ch.imu])
+        body = plant.GetBodyByName(BODY_OF_IMU[ch.imu])
         name = f"{ch.imu}_{ch.kind}"
         if ch.kind == "accelerometer":
             sensor = builder.AddNamedSystem(name, Accelerometer(body, imu.X_BS(), g_W))

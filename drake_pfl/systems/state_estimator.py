@@ -44,6 +44,7 @@ those of sample k-1.
 import dataclasses
 import math
 import typing
+import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
@@ -53,6 +54,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_pfl.checks import Checker
 from drake_pfl.systems import compiled
+from drake_pfl.systems.chain_model import ChainModel
 from drake_pfl.systems.sensors import SensorsConfig, add_imus, measurement_channels
 
 
@@ -128,7 +130,24 @@ class StateEstimator(LeafSystem):
 
     Its state is private; read and set it with the methods below."""
 
-    def __init__(self, model, sensors: SensorsConfig, config: EstimatorConfig, *, period: float, x0: np.ndarray):
+    # Random states and wrenches at which a chain model is checked against the model diagram at
+    # construction, and the largest difference allowed, relative to 1 + |the diagram's value|.
+    CHAIN_VERIFY_STATES = 5
+    CHAIN_VERIFY_TOLERANCE = 1e-9
+
+    def __init__(
+        self,
+        model,
+        sensors: SensorsConfig,
+        config: EstimatorConfig,
+        *,
+        period: float,
+        x0: np.ndarray,
+        chain_model: ChainModel | None = None,
+    ):
+        """`chain_model`: the same model as one compiled function (drake_pfl/systems/chain_model.py),
+        for f and h on the float path once the compiled kernels are taken up; it is checked
+        against `model` here and left out (with a warning) if they differ."""
         super().__init__()
         self._model = model
         self._model_context = model.CreateDefaultContext()
@@ -159,10 +178,13 @@ class StateEstimator(LeafSystem):
             config.initial_covariance, [config.initial_std_q] * (nx // 2) + [config.initial_std_v] * (nx // 2)
         )
         self._jacobian_period = config.jacobian_period
-        # The compiled update (numba, `_ekf_kernel`), taken up after COMPILE_AFTER_SAMPLES
-        # samples or by `use_compiled_kernel`; None: the numpy path.
+        # The compiled update (numba, `_ekf_kernel`) and the chain model's compiled f and h,
+        # taken up after COMPILE_AFTER_SAMPLES samples or by `use_compiled_kernel`; until then
+        # (and without them) the numpy path and the model diagram.
         self._kernel = None
         self._kernel_countdown = compiled.Countdown(COMPILE_AFTER_SAMPLES)
+        self._chain = chain_model if chain_model is not None and self._chain_agrees(chain_model) else None
+        self._chain_in_use = False
         # The unit wrenches of the Jacobian refresh: u = 0, then each e_i.
         self._basis_wrenches = [u * AutoDiffXd(1.0) for u in np.vstack((np.zeros(nu), np.eye(nu)))]
         self._wrench_coefficients = np.ones(1 + nu)  # w = [1, u]: [F | H](x, u) = w @ basis
@@ -249,15 +271,44 @@ class StateEstimator(LeafSystem):
 
     def use_compiled_kernel(self) -> bool:
         """Takes up the compiled update now (numba: compiled, or loaded from its cache) for
-        the common case (every channel sampled at every step); True if it is in use."""
+        the common case (every channel sampled at every step), and the chain model's compiled
+        f and h if there is one; True if the update is in use."""
         self._kernel_countdown = None
         if self._kernel is None and self._every_channel_every_sample:
             self._kernel = compiled_ekf_kernel()
+        if self._chain is not None and not self._chain_in_use:
+            self._chain_in_use = self._chain.use_compiled_kernel()
         return self._kernel is not None
 
     def evaluates_compiled(self) -> bool:
         """True if the update's covariance and gain arithmetic runs compiled (numba)."""
         return self._kernel is not None
+
+    def model_evaluates_compiled(self) -> bool:
+        """True if f and h run on the compiled chain model instead of the model diagram."""
+        return self._chain_in_use
+
+    def _chain_agrees(self, chain: ChainModel) -> bool:
+        """The chain model's f and h equal the model diagram's at CHAIN_VERIFY_STATES random
+        states and wrenches (seeded) to CHAIN_VERIFY_TOLERANCE; a warning names the worst if not."""
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for _ in range(self.CHAIN_VERIFY_STATES):
+            x, u = rng.uniform(-1.0, 1.0, self._nx), rng.uniform(-100.0, 100.0, self._nu)
+            self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
+            for ours, theirs in ((chain.f(x, u), self._f(x)), (chain.h(x, u), self._h(x))):
+                if ours.shape != theirs.shape:
+                    worst = math.inf
+                    break
+                worst = max(worst, float(np.max(np.abs(ours - theirs) / (1.0 + np.abs(theirs)), initial=0.0)))
+        if worst <= self.CHAIN_VERIFY_TOLERANCE:
+            return True
+        warnings.warn(
+            f"StateEstimator: the chain model differs from the model diagram by {worst:.3g} (relative, "
+            f"more than {self.CHAIN_VERIFY_TOLERANCE:g}); f and h stay on the diagram",
+            stacklevel=3,
+        )
+        return False
 
     def eval_step(self, context) -> EkfStep:
         """The filter's sample at the context's time: x̂_{k|k}, P_{k|k}, ... from the
@@ -300,10 +351,15 @@ class StateEstimator(LeafSystem):
         skipped = int(state.value(self._skipped_index)[0])
         u = self._wrench_in.Eval(context)
         y = self._measurement_in.Eval(context)
-        self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
+        if self._chain_in_use:
+            chain = self._chain
+            f, h = (lambda x: chain.f(x, u)), (lambda x: chain.h(x, u))
+        else:
+            self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
+            f, h = self._f, self._h
         if k > 0:  # predict over [t_{k-1}, t_k) under u_{k-1}
-            k1 = self._f(x)
-            x = x + (0.5 * T) * (k1 + self._f(x + T * k1))
+            k1 = f(x)
+            x = x + (0.5 * T) * (k1 + f(x + T * k1))
         else:  # no prediction: copies, not views of the context's state
             x, P = x.copy(), P.copy()
         refreshed = k % self._jacobian_period == 0
@@ -312,11 +368,11 @@ class StateEstimator(LeafSystem):
         else:
             basis = state.value(self._basis_index).reshape(1 + self._nu, -1)
         countdown = self._kernel_countdown
-        if self._every_channel_every_sample and countdown is not None and countdown.due():
+        if countdown is not None and countdown.due():
             self.use_compiled_kernel()
         if self._kernel is not None and self._every_channel_every_sample and math.isfinite(sum(y.tolist())):
             # The common case compiled: every channel due and finite.
-            x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, self._h(x), k > 0)
+            x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, h(x), k > 0)
             if ok:
                 value.set_value(EkfStep(x_new, P_new, k + 1, skipped, basis if refreshed else None))
                 return
@@ -340,11 +396,11 @@ class StateEstimator(LeafSystem):
         if fine is None or fine.any():
             H = FH[nx * nx :].reshape(ny, nx)
             if fine is None:
-                R, innovation = self._R, y - self._h(x)
+                R, innovation = self._R, y - h(x)
             else:
                 rows = np.repeat(fine, 3)
                 H, R = H[rows], self._R[np.ix_(rows, rows)]
-                innovation = y[rows] - self._h(x)[rows]
+                innovation = y[rows] - h(x)[rows]
             HP = H @ P
             K = (inv(HP @ H.T + R) @ HP).T  # P H^T S^-1 (P and S symmetric; Eigen's inverse)
             x = x + K @ innovation

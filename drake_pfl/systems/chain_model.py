@@ -1,0 +1,501 @@
+"""ChainModel: the estimator's model, xdot = f(x, u) and y = h(x, u), as one compiled function of
+the joint chain, for the EKF's float path (its Jacobians stay on Drake's AutoDiffXd model).
+
+The StateEstimator's model is a Drake diagram (the nominal plant, the ideal actuation, the
+noise-free IMUs): each evaluation through it costs about 25 us of binding calls and cache
+traffic, three of them per sample. This is the same physics read from that diagram's plant and
+written as plain loops over the chain (`_model_kernel`), compiled by numba
+(drake_pfl/systems/compiled.py):
+
+- the chain, by joint (welds, revolute and prismatic joints: their fixed frames, axes,
+  coordinate indices and damping) with each body's mass, centre of mass and rotational inertia
+  about it, all from the plant's defaults (the estimator's model context is the default one);
+- the kinematics from the world out (X_WB, the origin's velocity and the angular velocity, and
+  the accelerations at zero joint acceleration), the Jacobians J_vBcm and J_w of each body,
+  M = sum m J_vBcm^T J_vBcm + J_w^T I_W J_w and the generalized forces of gravity, of the
+  velocity terms (-J^T of each body's bias momentum rate), of the joints' damping and of the
+  actuation (Drake's `Propeller` semantics: force thrust_ratio u_i along +z_P at P's origin,
+  moment moment_ratio u_i about +z_P), and vdot = M^-1 tau by Cholesky; qdot = v (revolute and
+  prismatic joints);
+- the sensors as Drake's: an accelerometer reads R_SW (a_WS - g_W), a gyroscope R_SW w_WB, the
+  magnetometer (an accelerometer at rest whose "gravity" is -m_W) R_SW m_W.
+
+`ChainModel.from_diagram` returns None for a model it cannot write this way (another joint
+type, a force element other than gravity, a sensor it does not know); the estimator then stays
+on the diagram. The estimator also checks a ChainModel against the diagram at construction
+(`StateEstimator.CHAIN_VERIFY_STATES` random states and wrenches) and keeps the diagram when
+they differ by more than its tolerance.
+"""
+
+import math
+
+import numpy as np
+from pydrake.multibody.tree import BodyIndex
+
+from drake_pfl.systems import compiled
+from drake_pfl.systems.sensors import BODY_OF_IMU, SensorsConfig, measurement_channels
+
+# The chain table, one row per link (row 0 the world), float64 columns (indices held as floats):
+_PARENT, _KIND, _Q, _V = 0, 1, 2, 3  # the parent link, the joint's kind, its indices in q and v
+_X_PF = 4  # 12 columns: R_PF row-major, then p_PF (a weld's whole X_PB)
+_X_MB = 16  # 12 columns: R_MB row-major, then p_MB
+_AXIS = 28  # 3 columns: the joint's axis in F (and M)
+_DAMPING = 31  # the joint's viscous damping [N m s or N s]
+_MASS = 32
+_COM = 33  # 3 columns: p_BoBcm_B
+_I_CM = 36  # 9 columns: the rotational inertia about Bcm, in B, row-major
+_COLUMNS = 45
+_FIXED, _REVOLUTE, _PRISMATIC = 0, 1, 2
+_JOINT_KINDS = {"weld": _FIXED, "revolute": _REVOLUTE, "prismatic": _PRISMATIC}
+
+# The actuation table, one row per propeller: its link, the wrench component it takes, p_BP
+# (3), z_P in B (3), thrust_ratio, moment_ratio.
+_F_LINK, _F_INPUT, _F_P, _F_Z, _F_THRUST, _F_MOMENT = 0, 1, 2, 5, 8, 9
+_F_COLUMNS = 10
+
+# The sensor table, one row per 3-axis reading (the measurement vector's order): its link, its
+# kind, R_BS (9, row-major), p_BS (3) and a world vector (3: g_W of an accelerometer, m_W of a
+# magnetometer).
+_S_LINK, _S_KIND, _S_R, _S_P, _S_VEC = 0, 1, 2, 11, 14
+_S_COLUMNS = 17
+_ACCELEROMETER, _GYROSCOPE, _MAGNETOMETER = 0, 1, 2
+
+
+def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover (inlined by numba)
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
+    """xdot = f(x, u) and y = h(x, u) (its rows: one per row of `sensors`, none for f alone),
+    written into xdot (2 nv) and y (3 per sensor row), for the tables above and gravity g_W.
+    Plain loops: the same function runs compiled (numba) and in Python, to the same floats."""
+    n = chain.shape[0]
+    nv = x.shape[0] // 2
+    R = np.zeros((n, 3, 3))  # R_WB
+    p = np.zeros((n, 3))  # p_WBo
+    w = np.zeros((n, 3))  # w_WB
+    v = np.zeros((n, 3))  # v_WBo
+    al = np.zeros((n, 3))  # alpha_WB at vdot = 0
+    ac = np.zeros((n, 3))  # a_WBo at vdot = 0
+    ax = np.zeros((n, 3))  # the joint's axis in W
+    o = np.zeros((n, 3))  # p_WMo, the origin of the joint's frame M
+    R_WF = np.empty((3, 3))
+    p_WF = np.empty(3)
+    R_FM = np.empty((3, 3))
+    R_WM = np.empty((3, 3))
+    for i in range(3):
+        R[0, i, i] = 1.0
+    for k in range(1, n):
+        par, kind = int(chain[k, _PARENT]), int(chain[k, _KIND])
+        for i in range(3):
+            for j in range(3):
+                R_WF[i, j] = (
+                    R[par, i, 0] * chain[k, _X_PF + j]
+                    + R[par, i, 1] * chain[k, _X_PF + 3 + j]
+                    + R[par, i, 2] * chain[k, _X_PF + 6 + j]
+                )
+            p_WF[i] = p[par, i] + (
+                R[par, i, 0] * chain[k, _X_PF + 9]
+                + R[par, i, 1] * chain[k, _X_PF + 10]
+                + R[par, i, 2] * chain[k, _X_PF + 11]
+            )
+        # The velocity and bias acceleration of F's origin (fixed in the parent).
+        r0, r1, r2 = p_WF[0] - p[par, 0], p_WF[1] - p[par, 1], p_WF[2] - p[par, 2]
+        wx, wy, wz = w[par, 0], w[par, 1], w[par, 2]
+        c0, c1, c2 = _cross(wx, wy, wz, r0, r1, r2)
+        vf0, vf1, vf2 = v[par, 0] + c0, v[par, 1] + c1, v[par, 2] + c2
+        d0, d1, d2 = _cross(al[par, 0], al[par, 1], al[par, 2], r0, r1, r2)
+        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+        af0, af1, af2 = ac[par, 0] + d0 + e0, ac[par, 1] + d1 + e1, ac[par, 2] + d2 + e2
+        if kind == _FIXED:
+            for i in range(3):
+                p[k, i] = p_WF[i]
+                w[k, i] = w[par, i]
+                al[k, i] = al[par, i]
+                for j in range(3):
+                    R[k, i, j] = R_WF[i, j]
+            v[k, 0], v[k, 1], v[k, 2] = vf0, vf1, vf2
+            ac[k, 0], ac[k, 1], ac[k, 2] = af0, af1, af2
+            continue
+        ux, uy, uz = chain[k, _AXIS], chain[k, _AXIS + 1], chain[k, _AXIS + 2]
+        qk = x[int(chain[k, _Q])]
+        qd = x[nv + int(chain[k, _V])]
+        for i in range(3):
+            ax[k, i] = R_WF[i, 0] * ux + R_WF[i, 1] * uy + R_WF[i, 2] * uz
+        a0, a1, a2 = ax[k, 0], ax[k, 1], ax[k, 2]
+        if kind == _REVOLUTE:
+            c, s = math.cos(qk), math.sin(qk)
+            t = 1.0 - c
+            R_FM[0, 0], R_FM[0, 1], R_FM[0, 2] = t * ux * ux + c, t * ux * uy - s * uz, t * ux * uz + s * uy
+            R_FM[1, 0], R_FM[1, 1], R_FM[1, 2] = t * ux * uy + s * uz, t * uy * uy + c, t * uy * uz - s * ux
+            R_FM[2, 0], R_FM[2, 1], R_FM[2, 2] = t * ux * uz - s * uy, t * uy * uz + s * ux, t * uz * uz + c
+            for i in range(3):
+                o[k, i] = p_WF[i]
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, 0] * R_FM[0, j] + R_WF[i, 1] * R_FM[1, j] + R_WF[i, 2] * R_FM[2, j]
+            w[k, 0], w[k, 1], w[k, 2] = wx + a0 * qd, wy + a1 * qd, wz + a2 * qd
+            g0, g1, g2 = _cross(wx, wy, wz, a0 * qd, a1 * qd, a2 * qd)
+            al[k, 0], al[k, 1], al[k, 2] = al[par, 0] + g0, al[par, 1] + g1, al[par, 2] + g2
+            vo0, vo1, vo2 = vf0, vf1, vf2
+            ao0, ao1, ao2 = af0, af1, af2
+        else:  # _PRISMATIC: M's origin moves along the axis by q
+            for i in range(3):
+                o[k, i] = p_WF[i] + ax[k, i] * qk
+                w[k, i] = w[par, i]
+                al[k, i] = al[par, i]
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, j]
+            m0, m1, m2 = a0 * qk, a1 * qk, a2 * qk
+            h0, h1, h2 = _cross(wx, wy, wz, m0, m1, m2)
+            vo0, vo1, vo2 = vf0 + h0 + a0 * qd, vf1 + h1 + a1 * qd, vf2 + h2 + a2 * qd
+            i0, i1, i2 = _cross(al[par, 0], al[par, 1], al[par, 2], m0, m1, m2)
+            j0, j1, j2 = _cross(wx, wy, wz, h0, h1, h2)
+            k0, k1, k2 = _cross(wx, wy, wz, a0 * qd, a1 * qd, a2 * qd)
+            ao0, ao1, ao2 = af0 + i0 + j0 + 2.0 * k0, af1 + i1 + j1 + 2.0 * k1, af2 + i2 + j2 + 2.0 * k2
+        for i in range(3):
+            for j in range(3):
+                R[k, i, j] = (
+                    R_WM[i, 0] * chain[k, _X_MB + j]
+                    + R_WM[i, 1] * chain[k, _X_MB + 3 + j]
+                    + R_WM[i, 2] * chain[k, _X_MB + 6 + j]
+                )
+            p[k, i] = o[k, i] + (
+                R_WM[i, 0] * chain[k, _X_MB + 9] + R_WM[i, 1] * chain[k, _X_MB + 10] + R_WM[i, 2] * chain[k, _X_MB + 11]
+            )
+        # The body origin from M's: v = v_Mo + w x r, a = a_Mo + alpha x r + w x (w x r).
+        r0, r1, r2 = p[k, 0] - o[k, 0], p[k, 1] - o[k, 1], p[k, 2] - o[k, 2]
+        c0, c1, c2 = _cross(w[k, 0], w[k, 1], w[k, 2], r0, r1, r2)
+        v[k, 0], v[k, 1], v[k, 2] = vo0 + c0, vo1 + c1, vo2 + c2
+        d0, d1, d2 = _cross(al[k, 0], al[k, 1], al[k, 2], r0, r1, r2)
+        e0, e1, e2 = _cross(w[k, 0], w[k, 1], w[k, 2], c0, c1, c2)
+        ac[k, 0], ac[k, 1], ac[k, 2] = ao0 + d0 + e0, ao1 + d1 + e1, ao2 + d2 + e2
+    # Jacobians of each body origin: J_w[k] and J_v[k] (3 x nv each).
+    Jw = np.zeros((n, 3, nv))
+    Jv = np.zeros((n, 3, nv))
+    for k in range(1, n):
+        j = k
+        while j > 0:
+            kind, col = int(chain[j, _KIND]), int(chain[j, _V])
+            if kind == _REVOLUTE:
+                r0, r1, r2 = p[k, 0] - o[j, 0], p[k, 1] - o[j, 1], p[k, 2] - o[j, 2]
+                Jw[k, 0, col], Jw[k, 1, col], Jw[k, 2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
+                Jv[k, 0, col], Jv[k, 1, col], Jv[k, 2, col] = _cross(ax[j, 0], ax[j, 1], ax[j, 2], r0, r1, r2)
+            elif kind == _PRISMATIC:
+                Jv[k, 0, col], Jv[k, 1, col], Jv[k, 2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
+            j = int(chain[j, _PARENT])
+    # M and the generalized forces tau (gravity, velocity terms, damping, actuation).
+    M = np.zeros((nv, nv))
+    tau = np.zeros(nv)
+    Jc = np.empty((3, nv))
+    I_W = np.empty((3, 3))
+    IR = np.empty((3, 3))
+    for k in range(1, n):
+        m = chain[k, _MASS]
+        if m == 0.0:
+            continue
+        # r = R c (Bo to Bcm in W), J_vBcm = J_v + J_w x r, a_Bcm at vdot = 0.
+        rc0 = R[k, 0, 0] * chain[k, _COM] + R[k, 0, 1] * chain[k, _COM + 1] + R[k, 0, 2] * chain[k, _COM + 2]
+        rc1 = R[k, 1, 0] * chain[k, _COM] + R[k, 1, 1] * chain[k, _COM + 1] + R[k, 1, 2] * chain[k, _COM + 2]
+        rc2 = R[k, 2, 0] * chain[k, _COM] + R[k, 2, 1] * chain[k, _COM + 1] + R[k, 2, 2] * chain[k, _COM + 2]
+        for col in range(nv):
+            c0, c1, c2 = _cross(Jw[k, 0, col], Jw[k, 1, col], Jw[k, 2, col], rc0, rc1, rc2)
+            Jc[0, col], Jc[1, col], Jc[2, col] = Jv[k, 0, col] + c0, Jv[k, 1, col] + c1, Jv[k, 2, col] + c2
+        wx, wy, wz = w[k, 0], w[k, 1], w[k, 2]
+        c0, c1, c2 = _cross(wx, wy, wz, rc0, rc1, rc2)
+        d0, d1, d2 = _cross(al[k, 0], al[k, 1], al[k, 2], rc0, rc1, rc2)
+        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+        # m (g - a_Bcm): the gravity and the translational bias, as one force at Bcm.
+        f0 = m * (g_W[0] - (ac[k, 0] + d0 + e0))
+        f1 = m * (g_W[1] - (ac[k, 1] + d1 + e1))
+        f2 = m * (g_W[2] - (ac[k, 2] + d2 + e2))
+        # I_W = R I_cm R^T; the bias moment I_W alpha + w x (I_W w), taken with a minus sign.
+        for i in range(3):
+            for j in range(3):
+                IR[i, j] = (
+                    chain[k, _I_CM + 3 * i] * R[k, j, 0]
+                    + chain[k, _I_CM + 3 * i + 1] * R[k, j, 1]
+                    + chain[k, _I_CM + 3 * i + 2] * R[k, j, 2]
+                )
+        for i in range(3):
+            for j in range(3):
+                I_W[i, j] = R[k, i, 0] * IR[0, j] + R[k, i, 1] * IR[1, j] + R[k, i, 2] * IR[2, j]
+        Iw0 = I_W[0, 0] * wx + I_W[0, 1] * wy + I_W[0, 2] * wz
+        Iw1 = I_W[1, 0] * wx + I_W[1, 1] * wy + I_W[1, 2] * wz
+        Iw2 = I_W[2, 0] * wx + I_W[2, 1] * wy + I_W[2, 2] * wz
+        h0, h1, h2 = _cross(wx, wy, wz, Iw0, Iw1, Iw2)
+        t0 = -(I_W[0, 0] * al[k, 0] + I_W[0, 1] * al[k, 1] + I_W[0, 2] * al[k, 2] + h0)
+        t1 = -(I_W[1, 0] * al[k, 0] + I_W[1, 1] * al[k, 1] + I_W[1, 2] * al[k, 2] + h1)
+        t2 = -(I_W[2, 0] * al[k, 0] + I_W[2, 1] * al[k, 1] + I_W[2, 2] * al[k, 2] + h2)
+        for a in range(nv):
+            tau[a] += Jc[0, a] * f0 + Jc[1, a] * f1 + Jc[2, a] * f2
+            tau[a] += Jw[k, 0, a] * t0 + Jw[k, 1, a] * t1 + Jw[k, 2, a] * t2
+            IJ0 = I_W[0, 0] * Jw[k, 0, a] + I_W[0, 1] * Jw[k, 1, a] + I_W[0, 2] * Jw[k, 2, a]
+            IJ1 = I_W[1, 0] * Jw[k, 0, a] + I_W[1, 1] * Jw[k, 1, a] + I_W[1, 2] * Jw[k, 2, a]
+            IJ2 = I_W[2, 0] * Jw[k, 0, a] + I_W[2, 1] * Jw[k, 1, a] + I_W[2, 2] * Jw[k, 2, a]
+            for b in range(a, nv):
+                M[a, b] += m * (Jc[0, a] * Jc[0, b] + Jc[1, a] * Jc[1, b] + Jc[2, a] * Jc[2, b]) + (
+                    Jw[k, 0, b] * IJ0 + Jw[k, 1, b] * IJ1 + Jw[k, 2, b] * IJ2
+                )
+    for a in range(nv):
+        for b in range(a):
+            M[a, b] = M[b, a]
+    for k in range(1, n):
+        if chain[k, _KIND] != _FIXED:
+            col = int(chain[k, _V])
+            tau[col] -= chain[k, _DAMPING] * x[nv + col]
+    rp = np.empty(3)
+    dz = np.empty(3)
+    for r in range(forces.shape[0]):
+        k, ui = int(forces[r, _F_LINK]), int(forces[r, _F_INPUT])
+        for i in range(3):
+            rp[i] = R[k, i, 0] * forces[r, _F_P] + R[k, i, 1] * forces[r, _F_P + 1] + R[k, i, 2] * forces[r, _F_P + 2]
+            dz[i] = R[k, i, 0] * forces[r, _F_Z] + R[k, i, 1] * forces[r, _F_Z + 1] + R[k, i, 2] * forces[r, _F_Z + 2]
+        F = forces[r, _F_THRUST] * u[ui]
+        T = forces[r, _F_MOMENT] * u[ui]
+        for a in range(nv):
+            c0, c1, c2 = _cross(Jw[k, 0, a], Jw[k, 1, a], Jw[k, 2, a], rp[0], rp[1], rp[2])
+            jp0, jp1, jp2 = Jv[k, 0, a] + c0, Jv[k, 1, a] + c1, Jv[k, 2, a] + c2
+            tau[a] += F * (jp0 * dz[0] + jp1 * dz[1] + jp2 * dz[2])
+            tau[a] += T * (Jw[k, 0, a] * dz[0] + Jw[k, 1, a] * dz[1] + Jw[k, 2, a] * dz[2])
+    # vdot = M^-1 tau by Cholesky (M = L L^T).
+    L = np.zeros((nv, nv))
+    for i in range(nv):
+        for j in range(i + 1):
+            s = M[i, j]
+            for q in range(j):
+                s -= L[i, q] * L[j, q]
+            if i == j:
+                L[i, i] = math.sqrt(s) if s > 0.0 else math.nan
+            else:
+                L[i, j] = s / L[j, j]
+    vdot = np.empty(nv)
+    for i in range(nv):
+        s = tau[i]
+        for q in range(i):
+            s -= L[i, q] * vdot[q]
+        vdot[i] = s / L[i, i]
+    for i in range(nv - 1, -1, -1):
+        s = vdot[i]
+        for q in range(i + 1, nv):
+            s -= L[q, i] * vdot[q]
+        vdot[i] = s / L[i, i]
+    for i in range(nv):
+        xdot[i] = x[nv + i]
+        xdot[nv + i] = vdot[i]
+    # The readings, in the sensor frames.
+    R_WS = np.empty((3, 3))
+    for r in range(sensors.shape[0]):
+        k, kind = int(sensors[r, _S_LINK]), int(sensors[r, _S_KIND])
+        for i in range(3):
+            for j in range(3):
+                R_WS[i, j] = (
+                    R[k, i, 0] * sensors[r, _S_R + j]
+                    + R[k, i, 1] * sensors[r, _S_R + 3 + j]
+                    + R[k, i, 2] * sensors[r, _S_R + 6 + j]
+                )
+        if kind == _GYROSCOPE:
+            m0, m1, m2 = w[k, 0], w[k, 1], w[k, 2]
+        elif kind == _MAGNETOMETER:
+            m0, m1, m2 = sensors[r, _S_VEC], sensors[r, _S_VEC + 1], sensors[r, _S_VEC + 2]
+        else:
+            # alpha = alpha_0 + J_w vdot, a_Bo = a_0 + J_v vdot, then the sensor's point.
+            b0, b1, b2 = al[k, 0], al[k, 1], al[k, 2]
+            l0, l1, l2 = ac[k, 0], ac[k, 1], ac[k, 2]
+            for a in range(nv):
+                b0 += Jw[k, 0, a] * vdot[a]
+                b1 += Jw[k, 1, a] * vdot[a]
+                b2 += Jw[k, 2, a] * vdot[a]
+                l0 += Jv[k, 0, a] * vdot[a]
+                l1 += Jv[k, 1, a] * vdot[a]
+                l2 += Jv[k, 2, a] * vdot[a]
+            rs0 = R[k, 0, 0] * sensors[r, _S_P] + R[k, 0, 1] * sensors[r, _S_P + 1] + R[k, 0, 2] * sensors[r, _S_P + 2]
+            rs1 = R[k, 1, 0] * sensors[r, _S_P] + R[k, 1, 1] * sensors[r, _S_P + 1] + R[k, 1, 2] * sensors[r, _S_P + 2]
+            rs2 = R[k, 2, 0] * sensors[r, _S_P] + R[k, 2, 1] * sensors[r, _S_P + 1] + R[k, 2, 2] * sensors[r, _S_P + 2]
+            c0, c1, c2 = _cross(w[k, 0], w[k, 1], w[k, 2], rs0, rs1, rs2)
+            d0, d1, d2 = _cross(b0, b1, b2, rs0, rs1, rs2)
+            e0, e1, e2 = _cross(w[k, 0], w[k, 1], w[k, 2], c0, c1, c2)
+            m0 = l0 + d0 + e0 - sensors[r, _S_VEC]
+            m1 = l1 + d1 + e1 - sensors[r, _S_VEC + 1]
+            m2 = l2 + d2 + e2 - sensors[r, _S_VEC + 2]
+        for j in range(3):
+            y[3 * r + j] = R_WS[0, j] * m0 + R_WS[1, j] * m1 + R_WS[2, j] * m2
+
+
+def _row_of(X) -> np.ndarray:
+    """[R row-major, p] (12) of a RigidTransform."""
+    return np.concatenate((X.rotation().matrix().ravel(), X.translation()))
+
+
+def chain_table(plant) -> tuple[np.ndarray, dict] | None:
+    """The chain table of every body of the finalized `plant` (see _PARENT ..) and each body
+    index's row, or None when a joint is not a weld, a revolute or a prismatic joint, when q and
+    v differ in size, or when the plant has a force element besides gravity."""
+    if plant.num_force_elements() != 1 or plant.num_positions() != plant.num_velocities():
+        return None
+    inboard = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.type_name() not in _JOINT_KINDS:
+            return None
+        inboard[joint.child_body().index()] = joint
+    world = np.zeros(_COLUMNS)
+    world[_X_PF : _X_PF + 12] = world[_X_MB : _X_MB + 12] = _row_of(
+        plant.world_body().body_frame().GetFixedPoseInBodyFrame()
+    )
+    world[_PARENT] = -1.0
+    rows, row_of = [world], {plant.world_body().index(): 0}
+
+    def add(body_index):
+        if body_index in row_of:
+            return row_of[body_index]
+        joint = inboard.get(body_index)
+        if joint is None:
+            return None
+        parent = add(joint.parent_body().index())
+        if parent is None:
+            return None
+        row = np.zeros(_COLUMNS)
+        row[[_PARENT, _KIND]] = parent, _JOINT_KINDS[joint.type_name()]
+        X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+        X_MB = joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+        if row[_KIND] == _FIXED:
+            row[_X_PF : _X_PF + 12] = _row_of(X_PF.multiply(joint.X_FM()).multiply(X_MB))
+            row[_X_MB : _X_MB + 9] = np.eye(3).ravel()  # X_MB: the identity
+        else:
+            row[[_Q, _V]] = joint.position_start(), joint.velocity_start()
+            row[_X_PF : _X_PF + 12], row[_X_MB : _X_MB + 12] = _row_of(X_PF), _row_of(X_MB)
+            axis = joint.revolute_axis() if row[_KIND] == _REVOLUTE else joint.translation_axis()
+            row[_AXIS : _AXIS + 3] = axis
+            row[_DAMPING] = joint.default_damping()
+        body = plant.get_body(body_index)
+        M_BBo_B = body.default_spatial_inertia()
+        p_BoBcm_B = M_BBo_B.get_com()
+        row[_MASS] = M_BBo_B.get_mass()
+        row[_COM : _COM + 3] = p_BoBcm_B
+        row[_I_CM : _I_CM + 9] = M_BBo_B.Shift(p_BoBcm_B).CalcRotationalInertia().CopyToFullMatrix3().ravel()
+        rows.append(row)
+        row_of[body_index] = len(rows) - 1
+        return row_of[body_index]
+
+    for index in range(plant.num_bodies()):
+        if add(BodyIndex(index)) is None:
+            return None
+    return np.array(rows), row_of
+
+
+def actuation_table(propellers, row_of: dict) -> np.ndarray:
+    """The actuation table (see _F_LINK ..) of Drake `PropellerInfo`s, the i-th taking the
+    command u_i."""
+    rows = np.zeros((len(propellers), _F_COLUMNS))
+    for i, info in enumerate(propellers):
+        rows[i, [_F_LINK, _F_INPUT, _F_THRUST, _F_MOMENT]] = (
+            row_of[info.body_index],
+            i,
+            info.thrust_ratio,
+            info.moment_ratio,
+        )
+        rows[i, _F_P : _F_P + 3] = info.X_BP.translation()
+        rows[i, _F_Z : _F_Z + 3] = info.X_BP.rotation().col(2)
+    return rows
+
+
+def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
+    """The sensor table (see _S_LINK ..) of the measurement vector's channels."""
+    kinds = {"accelerometer": _ACCELEROMETER, "gyroscope": _GYROSCOPE, "magnetometer": _MAGNETOMETER}
+    imus = config.effective_imus()
+    g_W = plant.gravity_field().gravity_vector()
+    channels = measurement_channels(config)
+    rows = np.zeros((len(channels), _S_COLUMNS))
+    for r, ch in enumerate(channels):
+        body = plant.GetBodyByName(BODY_OF_IMU[ch.imu])
+        X_BS = imus[ch.imu].X_BS()
+        rows[r, [_S_LINK, _S_KIND]] = row_of[body.index()], kinds[ch.kind]
+        rows[r, _S_R : _S_R + 9] = X_BS.rotation().matrix().ravel()
+        rows[r, _S_P : _S_P + 3] = X_BS.translation()
+        if ch.kind == "accelerometer":
+            rows[r, _S_VEC : _S_VEC + 3] = g_W
+        elif ch.kind == "magnetometer":
+            rows[r, _S_VEC : _S_VEC + 3] = config.magnetic_field_W
+    return rows
+
+
+_COMPILED = {}  # "model": the compiled _model_kernel, or None without numba
+
+
+def _warm_up_model():
+    """A world and one revolute link with a mass, a propeller and an accelerometer."""
+    chain = np.zeros((2, _COLUMNS))
+    chain[:, _X_PF : _X_PF + 9] = chain[:, _X_MB : _X_MB + 9] = np.eye(3).ravel()
+    chain[0, _PARENT] = -1.0
+    chain[1, [_KIND, _AXIS, _MASS, _COM + 2, _I_CM]] = _REVOLUTE, 1.0, 1.0, -1.0, 1.0
+    forces = np.zeros((1, _F_COLUMNS))
+    forces[0, [_F_LINK, _F_Z, _F_THRUST]] = 1.0, 1.0, 1.0
+    sensors = np.zeros((1, _S_COLUMNS))
+    sensors[0, [_S_LINK, _S_R, _S_R + 4, _S_R + 8]] = 1.0
+    return np.zeros(2), np.zeros(1), chain, np.array([0.0, 0.0, -9.81]), forces, sensors, np.zeros(2), np.zeros(3)
+
+
+def compiled_model_kernel():
+    """`_model_kernel` compiled by numba (cached on disk), or None when numba is not installed or
+    DRAKE_PFL_NO_NUMBA is set (then the estimator stays on its model diagram)."""
+    return compiled.compiled(
+        _COMPILED,
+        "model",
+        _model_kernel,
+        _warm_up_model,
+        what="StateEstimator: the compiled chain model",
+        fallback="the model diagram",
+        helpers=(_cross,),
+    )
+
+
+class ChainModel:
+    """f(x, u) and h(x, u) of a plant's chain, its actuation and its sensors (module docstring).
+    `f` and `h` run `_model_kernel` compiled once `use_compiled_kernel` took it up, in Python
+    before (slow: for checks)."""
+
+    def __init__(self, chain: np.ndarray, g_W, forces: np.ndarray, sensors: np.ndarray):
+        self.chain, self.forces, self.sensors = chain, forces, sensors
+        self.g_W = np.asarray(g_W, float)
+        self._no_sensors = np.zeros((0, _S_COLUMNS))
+        self._no_readings = np.zeros(0)
+        self._nx = 2 * int(max(chain[1:, _V].max() + 1, 0)) if len(chain) > 1 else 0
+        self._kernel = _model_kernel
+
+    @classmethod
+    def from_plant(cls, plant, propellers, sensors: SensorsConfig) -> "ChainModel | None":
+        """The chain model of the finalized `plant` driven by `propellers` (Drake PropellerInfos,
+        the i-th taking u_i) and read by the IMUs of `sensors`; None when the plant is not a
+        chain this module writes (see `chain_table`)."""
+        table = chain_table(plant)
+        if table is None:
+            return None
+        chain, row_of = table
+        model = cls(
+            chain,
+            plant.gravity_field().gravity_vector(),
+            actuation_table(propellers, row_of),
+            sensor_table(plant, sensors, row_of),
+        )
+        model._nx = plant.num_multibody_states()
+        return model
+
+    def use_compiled_kernel(self) -> bool:
+        """Takes up the compiled kernel (numba); True if it is in use."""
+        kernel = compiled_model_kernel()
+        if kernel is not None:
+            self._kernel = kernel
+        return kernel is not None
+
+    def evaluates_compiled(self) -> bool:
+        return self._kernel is not _model_kernel
+
+    def f(self, x, u) -> np.ndarray:
+        xdot = np.empty(self._nx)
+        self._kernel(x, u, self.chain, self.g_W, self.forces, self._no_sensors, xdot, self._no_readings)
+        return xdot
+
+    def h(self, x, u) -> np.ndarray:
+        xdot, y = np.empty(self._nx), np.empty(3 * self.sensors.shape[0])
+        self._kernel(x, u, self.chain, self.g_W, self.forces, self.sensors, xdot, y)
+        return y

@@ -1,0 +1,219 @@
+"""The estimator's compiled chain model (drake_pfl/systems/chain_model.py) against Drake: the model
+diagram's f and h, Drake's dynamics for prismatic joints, damping and welded masses, the compiled
+kernel against its Python run, and the estimator's use of it."""
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant, PropellerInfo
+from pydrake.multibody.tree import (
+    BallRpyJoint,
+    FixedOffsetFrame,
+    JacobianWrtVariable,
+    LinearSpringDamper,
+    PrismaticJoint,
+    RevoluteJoint,
+    RotationalInertia,
+    SpatialInertia,
+)
+
+from drake_pfl.builder import MakeEstimatorChainModel, MakeEstimatorModel
+from drake_pfl.scenario import load_scenario
+from drake_pfl.studies.simulate import simulate
+from drake_pfl.systems.chain_model import ChainModel
+from drake_pfl.systems.sensors import ImuConfig, SensorNoise, SensorsConfig
+from drake_pfl.systems.state_estimator import StateEstimator
+
+DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
+
+
+def diagram_f_h(model, x, u):
+    context = model.CreateDefaultContext()
+    model.GetInputPort("wrench").FixValue(context, u)
+    context.SetContinuousState(x)
+    return model.EvalTimeDerivatives(context).CopyToVector(), model.GetOutputPort("measurement").Eval(context)
+
+
+def assert_relative(ours, theirs, tol):
+    np.testing.assert_array_less(np.abs(ours - theirs) / (1.0 + np.abs(theirs)), tol)
+
+
+# Mounted IMUs away from the body origins and turned, so that the sensor terms (w x r, alpha x r,
+# R_BS) all count.
+MOUNTED = SensorsConfig(
+    platform_imu=ImuConfig(xyz=[0.1, -0.05, 0.03], rpy=[0.2, -0.1, 0.7], magnetometer=SensorNoise(white_std=0.6)),
+    load_imu=ImuConfig(xyz=[0.0, 0.04, -0.02], rpy=[-0.3, 0.5, 0.1]),
+)
+
+
+@pytest.mark.parametrize("name", ["case_a_estimated", "planar_2dof", "crane_pfl_c"])
+def test_chain_model_equals_the_model_diagram(name):
+    scenario = dataclasses.replace(load_scenario(DIAGRAMS / f"{name}.yaml"), sensors=MOUNTED)
+    if name == "planar_2dof":
+        scenario = dataclasses.replace(scenario, sensors=SensorsConfig())
+    model = MakeEstimatorModel(scenario)
+    chain = MakeEstimatorChainModel(model, scenario)
+    assert chain is not None
+    nx, nu = model.CreateDefaultContext().num_continuous_states(), model.GetInputPort("wrench").size()
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        x, u = rng.uniform(-1.5, 1.5, nx), rng.uniform(-500.0, 500.0, nu)
+        f, h = diagram_f_h(model, x, u)
+        assert_relative(chain.f(x, u), f, 1e-12)
+        assert_relative(chain.h(x, u), h, 1e-12)
+
+
+def prismatic_damped_welded_chain():
+    """A slider (prismatic) carrying a revolute arm on a turned, offset frame, and on the arm a
+    telescope (prismatic: its Coriolis term needs a turning parent) to the load, a mass welded to
+    the arm, every joint damped and the inertias full: the joint kinds and terms the suspended
+    platform does not have, with a propeller on the arm. Returns the plant, its propellers and
+    the damping per velocity."""
+    plant = MultibodyPlant(time_step=0.0)
+    world = plant.world_frame()
+
+    def body(name, mass, p_BoBcm, I):
+        return plant.AddRigidBody(name, SpatialInertia.MakeFromCentralInertia(mass, p_BoBcm, RotationalInertia(*I)))
+
+    cart = body("cart", 2.0, [0.1, 0.0, 0.05], [0.03, 0.04, 0.05, 0.001, -0.002, 0.003])
+    arm = body("arm", 0.5, [0.0, 0.0, -0.3], [0.004, 0.005, 0.002])
+    load = body("load", 1.2, [0.01, -0.02, 0.0], [0.002, 0.003, 0.004])
+    weight = body("weight", 0.8, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    hinge = plant.AddFrame(
+        FixedOffsetFrame("hinge", cart.body_frame(), RigidTransform(RollPitchYaw(0.3, -0.2, 0.1), [0.05, 0.1, -0.02]))
+    )
+    rail = plant.AddFrame(
+        FixedOffsetFrame("rail", arm.body_frame(), RigidTransform(RollPitchYaw(-0.2, 0.4, 0.0), [0.03, 0.0, -0.5]))
+    )
+    joints = [
+        plant.AddJoint(PrismaticJoint("slider", world, cart.body_frame(), np.array([0.6, 0.8, 0.0]), damping=0.7)),
+        plant.AddJoint(RevoluteJoint("hinge", hinge, arm.body_frame(), np.array([0.0, 0.6, 0.8]), damping=0.3)),
+        plant.AddJoint(PrismaticJoint("telescope", rail, load.body_frame(), np.array([0.0, 0.0, 1.0]), damping=0.2)),
+    ]
+    plant.WeldFrames(arm.body_frame(), weight.body_frame(), RigidTransform([0.02, 0.0, -0.6]))
+    plant.Finalize()
+    damping = np.zeros(plant.num_velocities())
+    for joint in joints:
+        damping[joint.velocity_start()] = joint.default_damping()
+    infos = [PropellerInfo(arm.index(), RigidTransform(RollPitchYaw(0.4, 0.2, 0.0), [0.0, 0.1, -0.2]), 1.0, 0.05)]
+    return plant, infos, damping
+
+
+class LoadImuOnly(SensorsConfig):
+    """Only the load's IMU (the test chain has no platform body)."""
+
+    def effective_imus(self):
+        return {"load": self.load_imu}
+
+
+def test_chain_model_equals_drake_for_prismatic_damped_and_welded_links():
+    plant, infos, damping = prismatic_damped_welded_chain()
+    X_BS = RigidTransform(RollPitchYaw(0.1, 0.2, 0.3), [0.01, 0.02, -0.03])
+    sensors = LoadImuOnly(load_imu=ImuConfig(xyz=list(X_BS.translation()), rpy=[0.1, 0.2, 0.3]))
+    chain = ChainModel.from_plant(plant, infos, sensors)
+    assert chain is not None
+    context = plant.CreateDefaultContext()
+    world = plant.world_frame()
+    arm, tip = plant.get_body(infos[0].body_index), plant.GetBodyByName("load")
+    assert np.all(damping > 0)
+    g_W = plant.gravity_field().gravity_vector()
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        x, u = rng.uniform(-1.0, 1.0, 6), rng.uniform(-20.0, 20.0, 1)
+        plant.SetPositionsAndVelocities(context, x)
+        # Drake's generalized forces: gravity, velocity terms, damping and the propeller's
+        # force thrust_ratio u along +z_P at P and moment moment_ratio u about it.
+        tau = plant.CalcGravityGeneralizedForces(context) - plant.CalcBiasTerm(context) - damping * x[3:]
+        z_W = (arm.EvalPoseInWorld(context) @ infos[0].X_BP).rotation().col(2)
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, arm.body_frame(), infos[0].X_BP.translation(), world, world
+        )
+        Jw = plant.CalcJacobianAngularVelocity(context, JacobianWrtVariable.kV, arm.body_frame(), world, world)
+        tau += Jv.T @ (u[0] * z_W) + Jw.T @ (0.05 * u[0] * z_W)
+        vdot = np.linalg.solve(plant.CalcMassMatrix(context), tau)
+        assert_relative(chain.f(x, u), np.concatenate((x[3:], vdot)), 1e-12)
+        # The accelerometer and gyroscope on the welded mass, from Drake's body accelerations.
+        A_WB = plant.CalcSpatialAccelerationsFromVdot(context, vdot)[tip.index()]
+        V_WB = tip.EvalSpatialVelocityInWorld(context)
+        X_WS = tip.EvalPoseInWorld(context) @ X_BS
+        r = X_WS.translation() - tip.EvalPoseInWorld(context).translation()
+        w = V_WB.rotational()
+        a_WS = A_WB.translational() + np.cross(A_WB.rotational(), r) + np.cross(w, np.cross(w, r))
+        R_SW = X_WS.rotation().inverse()
+        expected = np.concatenate((R_SW @ (a_WS - g_W), R_SW @ w))
+        assert_relative(chain.h(x, u), expected, 1e-12)
+
+
+def test_compiled_kernel_equals_its_python_run_to_the_bit():
+    scenario = dataclasses.replace(load_scenario(DIAGRAMS / "case_a_estimated.yaml"), sensors=MOUNTED)
+    model = MakeEstimatorModel(scenario)
+    python, compiled = MakeEstimatorChainModel(model, scenario), MakeEstimatorChainModel(model, scenario)
+    if not compiled.use_compiled_kernel():
+        pytest.skip("numba is not available")
+    assert compiled.evaluates_compiled() and not python.evaluates_compiled()
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        x, u = rng.uniform(-2.0, 2.0, 10), rng.uniform(-2000.0, 2000.0, 3)
+        np.testing.assert_array_equal(compiled.f(x, u), python.f(x, u))
+        np.testing.assert_array_equal(compiled.h(x, u), python.h(x, u))
+
+
+def test_unsupported_plants_have_no_chain_model():
+    plant = MultibodyPlant(time_step=0.0)
+    body = plant.AddRigidBody("ball", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    plant.AddJoint(BallRpyJoint("ball", plant.world_frame(), body.body_frame()))
+    plant.Finalize()
+    assert ChainModel.from_plant(plant, [], LoadImuOnly()) is None
+    plant = MultibodyPlant(time_step=0.0)
+    body = plant.AddRigidBody("bob", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    plant.AddJoint(RevoluteJoint("pin", plant.world_frame(), body.body_frame(), np.array([1.0, 0.0, 0.0])))
+    plant.AddForceElement(LinearSpringDamper(plant.world_body(), [0, 0, 0], body, [0, 0, 0], 1.0, 10.0, 0.1))
+    plant.Finalize()
+    assert ChainModel.from_plant(plant, [], LoadImuOnly()) is None
+
+
+def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged():
+    """30 s of case_a_estimated would be the full check; 4 s cover the take-up (sample 2000)."""
+    scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
+    with_chain = simulate(scenario=scenario, t_final=4.0)
+    original = MakeEstimatorChainModel
+    import drake_pfl.builder as builder
+
+    builder.MakeEstimatorChainModel = lambda model, scenario: None
+    try:
+        without = simulate(scenario=scenario, t_final=4.0)
+    finally:
+        builder.MakeEstimatorChainModel = original
+    assert with_chain.completed and without.completed
+    np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(with_chain.estimation.x_hat, without.estimation.x_hat, rtol=0, atol=1e-12)
+
+
+def test_a_chain_model_that_disagrees_is_left_out_with_a_warning():
+    scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
+    model = MakeEstimatorModel(scenario)
+    chain = MakeEstimatorChainModel(model, scenario)
+    chain.chain = chain.chain.copy()
+    chain.chain[-1, 32] *= 1.01  # the load's mass 1 % off
+    with pytest.warns(UserWarning, match="differs from the model diagram"):
+        estimator = StateEstimator(
+            model, scenario.sensors, scenario.estimator, period=1e-3, x0=np.zeros(10), chain_model=chain
+        )
+    estimator.use_compiled_kernel()
+    assert not estimator.model_evaluates_compiled()
+    good = StateEstimator(
+        model,
+        scenario.sensors,
+        scenario.estimator,
+        period=1e-3,
+        x0=np.zeros(10),
+        chain_model=MakeEstimatorChainModel(model, scenario),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        taken = good.use_compiled_kernel()
+    assert good.model_evaluates_compiled() == taken

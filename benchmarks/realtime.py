@@ -29,8 +29,9 @@ Then `max_step_size` equal to the controller period (the scenario default) again
 hair above it, period * (1 + 1e-9), on the own-hold loop: step counts and the largest
 state difference over the run. `--profile N` prints the N most expensive functions
 (cProfile, by own time) of one simulate() run. Also the same case A on estimated state
-(diagrams/case_a_estimated.yaml: simulated IMUs and the EKF in the loop) and the
-estimator's cost per step, unless --no-estimated.
+(diagrams/case_a_estimated.yaml: simulated IMUs and the EKF in the loop), the estimator's
+cost per step and its model's per call (f and h through the model diagram and on the compiled
+chain model), unless --no-estimated.
 """
 
 import argparse
@@ -277,9 +278,38 @@ def estimator_cost_us(scenario, calls=300, *, compiled=False) -> tuple[float, fl
     return costs[0], costs[1]
 
 
+def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float]:
+    """f and h of the estimator's model per call [us], best of 3 rounds of `calls` at one random
+    state and wrench: through the model diagram (the estimator's `_f`, `_h`), then on the
+    compiled chain model (nan without numba or without a chain model)."""
+    from drake_pfl.builder import MakeEstimatorChainModel, MakeEstimatorModel
+    from drake_pfl.systems.state_estimator import StateEstimator
+
+    model = MakeEstimatorModel(scenario)
+    chain = MakeEstimatorChainModel(model, scenario)
+    estimator = StateEstimator(model, scenario.sensors, scenario.estimator, period=1e-3, x0=np.zeros(10))
+    rng = np.random.default_rng(0)
+    x, u = rng.uniform(-0.5, 0.5, 10), rng.uniform(-100.0, 100.0, 3)
+    estimator._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
+    fns = [lambda: estimator._f(x), lambda: estimator._h(x)]
+    if chain is not None and chain.use_compiled_kernel():
+        fns += [lambda: chain.f(x, u), lambda: chain.h(x, u)]
+    costs = []
+    for fn in fns:
+        best = np.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            best = min(best, time.perf_counter() - start)
+        costs.append(best / calls * 1e6)
+    return tuple(costs + [float("nan")] * (4 - len(costs)))
+
+
 def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
     """(wall, CPU) [s] of `simulate()` on estimated state; `numpy_ekf`: the EKF's update kept
-    on its numpy path throughout (else compiled from COMPILE_AFTER_SAMPLES on, as shipped)."""
+    on its numpy path and f, h on the model diagram throughout (else the compiled update and
+    chain model from COMPILE_AFTER_SAMPLES on, as shipped)."""
     from drake_pfl.systems import state_estimator
 
     after = state_estimator.COMPILE_AFTER_SAMPLES
@@ -397,7 +427,7 @@ def main():
     print(f"machine load average before the estimated-state runs: {load_average()}")
     runs = {
         "closed loop, simulate() (EKF compiled)": lambda: run_estimated(estimated),
-        "closed loop, simulate(), numpy EKF": lambda: run_estimated(estimated, numpy_ekf=True),
+        "closed loop, simulate(), numpy EKF + diagram": lambda: run_estimated(estimated, numpy_ekf=True),
     }
     best_est = {name: np.array([np.inf, np.inf]) for name in runs}
     for _ in range(args.repeats):
@@ -422,6 +452,11 @@ def main():
             f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the AutoDiff Jacobian "
             f"refresh every {p} steps: {mean:.1f} us on average"
         )
+    f_diagram, h_diagram, f_chain, h_chain = model_cost_us(estimated)
+    print(
+        f"  the estimator's model per call: f {f_diagram:.1f} us, h {h_diagram:.1f} us through the model "
+        f"diagram; f {f_chain:.1f} us, h {h_chain:.1f} us on the compiled chain model (3 calls per sample)"
+    )
     ratio = T_est / wall_est
     print(f"  target >= 5x real time (wall): {ratio:.2f}x, {'met' if ratio >= 5 else 'NOT met'}")
     print(f"machine load average after: {load_average()}")

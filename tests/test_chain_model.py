@@ -67,6 +67,29 @@ def test_chain_model_equals_the_model_diagram(name):
         assert_relative(chain.h(x, u), h, 1e-12)
 
 
+@pytest.mark.parametrize("name", ["case_a_estimated", "crane_pfl_c"])
+def test_finite_difference_jacobian_basis_equals_the_autodiff_one(name):
+    """The chain model's basis of F = I + T A and H (five-point differences, compiled) against
+    the estimator's AutoDiffXd one through the model diagram, block by block, relative to each
+    block's largest entry."""
+    scenario = dataclasses.replace(load_scenario(DIAGRAMS / f"{name}.yaml"), sensors=MOUNTED)
+    model = MakeEstimatorModel(scenario)
+    chain = MakeEstimatorChainModel(model, scenario)
+    nx, nu = model.CreateDefaultContext().num_continuous_states(), model.GetInputPort("wrench").size()
+    estimator = StateEstimator(model, scenario.sensors, scenario.estimator, period=1e-3, x0=np.zeros(nx))
+    if not chain.use_compiled_kernel():
+        pytest.skip("numba is not available")
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        x = rng.uniform(-1.0, 1.0, nx)
+        ours, theirs = chain.jacobian_basis(x, nu, 1e-3), estimator._jacobian_basis(x)
+        assert ours.shape == theirs.shape
+        for row_ours, row_theirs in zip(ours, theirs):
+            for block in (slice(0, nx * nx), slice(nx * nx, None)):
+                scale = max(np.abs(row_theirs[block]).max(), 1e-3)
+                assert np.abs(row_ours[block] - row_theirs[block]).max() / scale < 1e-9
+
+
 def prismatic_damped_welded_chain():
     """A slider (prismatic) carrying a revolute arm on a turned, offset frame, and on the arm a
     telescope (prismatic: its Coriolis term needs a turning parent) to the load, a mass welded to

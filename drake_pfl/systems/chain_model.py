@@ -321,6 +321,55 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
             y[3 * r + j] = R_WS[0, j] * m0 + R_WS[1, j] * m1 + R_WS[2, j] * m2
 
 
+def _basis_kernel(x, chain, g_W, forces, sensors, T, delta, scale, basis):  # pragma: no cover (compiled)
+    """The estimator's Jacobian basis at x (see StateEstimator._jacobian_basis): row 0
+    [I + T A_0 | H_0], row i [T A_i | H_i] (A = d xdot / dx, H = dy/dx; A_0, H_0 at u = 0 and
+    A_i, H_i the parts of the unit wrench e_i, f and h being affine in u), each matrix row-major.
+    Five-point central differences of `_model_kernel` with the step delta (1 + |x_j|) in x_j
+    (truncation error ~ step^4); the unit wrenches' parts from the wrenches scale e_i, divided by
+    scale (their difference to u = 0 then stands well above the rounding of f and h)."""
+    nx = x.shape[0]
+    nu = basis.shape[0] - 1
+    ny = 3 * sensors.shape[0]
+    m = nx * nx
+    xs = x.copy()
+    f = np.empty((4, nx))
+    y = np.empty((4, ny))
+    u = np.zeros(nu)
+    offsets = (2.0, 1.0, -1.0, -2.0)  # x + 2d, x + d, x - d, x - 2d
+    weights = (-1.0, 8.0, -8.0, 1.0)  # their weights, over 12 d
+    for i in range(nu + 1):
+        for c in range(nu):
+            u[c] = 0.0
+        if i > 0:
+            u[i - 1] = scale
+        for j in range(nx):
+            d = delta * (1.0 + abs(x[j]))
+            for s in range(4):
+                xs[j] = x[j] + offsets[s] * d
+                _model_kernel(xs, u, chain, g_W, forces, sensors, f[s], y[s])
+            xs[j] = x[j]
+            w = 1.0 / (12.0 * d)
+            for r in range(nx):
+                acc = 0.0
+                for s in range(4):
+                    acc += weights[s] * f[s, r]
+                basis[i, r * nx + j] = acc * w
+            for r in range(ny):
+                acc = 0.0
+                for s in range(4):
+                    acc += weights[s] * y[s, r]
+                basis[i, m + r * nx + j] = acc * w
+    for i in range(1, nu + 1):  # the unit wrenches' parts
+        for c in range(m + ny * nx):
+            basis[i, c] = (basis[i, c] - basis[0, c]) / scale
+    for i in range(nu + 1):
+        for c in range(m):
+            basis[i, c] *= T
+    for r in range(nx):
+        basis[0, r * nx + r] += 1.0
+
+
 def _row_of(X) -> np.ndarray:
     """[R row-major, p] (12) of a RigidTransform."""
     return np.concatenate((X.rotation().matrix().ravel(), X.translation()))
@@ -419,7 +468,12 @@ def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
     return rows
 
 
-_COMPILED = {}  # "model": the compiled _model_kernel, or None without numba
+_COMPILED = {}  # "model", "basis": the compiled kernels, or None without numba
+# The Jacobian basis' finite differences: the step, relative to 1 + |x_j|, about the fifth root of
+# the machine epsilon, which balances the five-point stencil's truncation (step^4) against
+# rounding (eps / step); and the size of the wrenches whose parts are taken (see _basis_kernel).
+JACOBIAN_STEP = 7e-4
+JACOBIAN_WRENCH = 1e3
 
 
 def _warm_up_model():
@@ -449,6 +503,25 @@ def compiled_model_kernel():
     )
 
 
+def _warm_up_basis():
+    x, u, chain, g_W, forces, sensors, _, _ = _warm_up_model()
+    return x, chain, g_W, forces, sensors, 1e-3, JACOBIAN_STEP, JACOBIAN_WRENCH, np.zeros((2, 4 + 3 * 2))
+
+
+def compiled_basis_kernel():
+    """`_basis_kernel` compiled by numba (cached on disk), or None (then the Jacobians stay on
+    the AutoDiffXd model diagram)."""
+    return compiled.compiled(
+        _COMPILED,
+        "basis",
+        _basis_kernel,
+        _warm_up_basis,
+        what="StateEstimator: the compiled Jacobian basis",
+        fallback="the AutoDiffXd model diagram",
+        helpers=(_cross, _model_kernel),
+    )
+
+
 class ChainModel:
     """f(x, u) and h(x, u) of a plant's chain, its actuation and its sensors (module docstring).
     `f` and `h` run `_model_kernel` compiled once `use_compiled_kernel` took it up, in Python
@@ -461,6 +534,7 @@ class ChainModel:
         self._no_readings = np.zeros(0)
         self._nx = 2 * int(max(chain[1:, _V].max() + 1, 0)) if len(chain) > 1 else 0
         self._kernel = _model_kernel
+        self._basis_kernel = _basis_kernel
 
     @classmethod
     def from_plant(cls, plant, propellers, sensors: SensorsConfig) -> "ChainModel | None":
@@ -481,11 +555,11 @@ class ChainModel:
         return model
 
     def use_compiled_kernel(self) -> bool:
-        """Takes up the compiled kernel (numba); True if it is in use."""
-        kernel = compiled_model_kernel()
-        if kernel is not None:
-            self._kernel = kernel
-        return kernel is not None
+        """Takes up the compiled kernels (numba); True if they are in use."""
+        kernel, basis = compiled_model_kernel(), compiled_basis_kernel()
+        if kernel is not None and basis is not None:
+            self._kernel, self._basis_kernel = kernel, basis
+        return self.evaluates_compiled()
 
     def evaluates_compiled(self) -> bool:
         return self._kernel is not _model_kernel
@@ -499,3 +573,10 @@ class ChainModel:
         xdot, y = np.empty(self._nx), np.empty(3 * self.sensors.shape[0])
         self._kernel(x, u, self.chain, self.g_W, self.forces, self.sensors, xdot, y)
         return y
+
+    def jacobian_basis(self, x, num_inputs: int, T: float) -> np.ndarray:
+        """The estimator's Jacobian basis at x for `num_inputs` wrench components and the sample
+        period T (see `_basis_kernel`): (1 + nu, nx^2 + ny nx)."""
+        basis = np.empty((1 + num_inputs, self._nx * self._nx + 3 * self.sensors.shape[0] * self._nx))
+        self._basis_kernel(x, self.chain, self.g_W, self.forces, self.sensors, T, JACOBIAN_STEP, JACOBIAN_WRENCH, basis)
+        return basis

@@ -40,8 +40,8 @@ def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallba
     owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of
     the types the system calls it with. `what` and `fallback` name it in the warning, e.g.
     "PflController: the compiled kernel" and "Python". `helpers`: plain functions of the same
-    module that `function` calls; they are compiled with it (the module's own functions
-    stay plain Python for its uncompiled path)."""
+    module that `function` (or another helper) calls; they are compiled with it (the module's
+    own functions stay plain Python for its uncompiled path)."""
     if key not in cache:
         cache[key] = _compile(function, warm_up_args, what, fallback, helpers, options)
     return cache[key]
@@ -54,9 +54,10 @@ def _compile(function, warm_up_args, what, fallback, helpers, options):
         import numba
     except ImportError:
         return None
-    if helpers:  # the same code, seeing compiled helpers under the helpers' names
+    if helpers:  # the same code, seeing compiled helpers (which see each other) under their names
         scope = dict(function.__globals__)
-        scope.update({h.__name__: numba.njit(h) for h in helpers})
+        for h in helpers:
+            scope[h.__name__] = numba.njit(types.FunctionType(h.__code__, scope, h.__name__, h.__defaults__))
         function = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__)
     kernel = numba.njit(cache=True, **options)(function)
     try:  # compiles (or loads) it for the argument types of the system's calls

@@ -364,7 +364,7 @@ class StateEstimator(LeafSystem):
             x, P = x.copy(), P.copy()
         refreshed = k % self._jacobian_period == 0
         if refreshed:
-            basis = self._jacobian_basis(x)
+            basis = self._chain.jacobian_basis(x, self._nu, T) if self._chain_in_use else self._jacobian_basis(x)
         else:
             basis = state.value(self._basis_index).reshape(1 + self._nu, -1)
         countdown = self._kernel_countdown

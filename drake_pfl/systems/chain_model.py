@@ -509,8 +509,11 @@ def _warm_up_basis():
 
 
 def compiled_basis_kernel():
-    """`_basis_kernel` compiled by numba (cached on disk), or None (then the Jacobians stay on
-    the AutoDiffXd model diagram)."""
+    """`_basis_kernel` compiled by numba (cached on disk), calling the compiled `_model_kernel`,
+    or None (then the Jacobians stay on the AutoDiffXd model diagram)."""
+    model = compiled_model_kernel()
+    if model is None:
+        return None
     return compiled.compiled(
         _COMPILED,
         "basis",
@@ -518,7 +521,7 @@ def compiled_basis_kernel():
         _warm_up_basis,
         what="StateEstimator: the compiled Jacobian basis",
         fallback="the AutoDiffXd model diagram",
-        helpers=(_cross, _model_kernel),
+        linked={"_model_kernel": model},
     )
 
 

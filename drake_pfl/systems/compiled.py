@@ -35,27 +35,32 @@ class Countdown:
         return self.left == 0
 
 
-def compiled(cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, helpers=(), **options):
+def compiled(
+    cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, helpers=(), linked=None, **options
+):
     """The compiled `function` (numba.njit(cache=True, **options)), kept in `cache[key]` (the
     owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of
     the types the system calls it with. `what` and `fallback` name it in the warning, e.g.
     "PflController: the compiled kernel" and "Python". `helpers`: plain functions of the same
     module that `function` (or another helper) calls; they are compiled with it (the module's
-    own functions stay plain Python for its uncompiled path)."""
+    own functions stay plain Python for its uncompiled path). `linked`: {name: kernel} already
+    compiled by this module (from `compiled`) that `function` calls under that name, so that they
+    are compiled once."""
     if key not in cache:
-        cache[key] = _compile(function, warm_up_args, what, fallback, helpers, options)
+        cache[key] = _compile(function, warm_up_args, what, fallback, helpers, linked or {}, options)
     return cache[key]
 
 
-def _compile(function, warm_up_args, what, fallback, helpers, options):
+def _compile(function, warm_up_args, what, fallback, helpers, linked, options):
     if os.environ.get("DRAKE_PFL_NO_NUMBA"):
         return None
     try:
         import numba
     except ImportError:
         return None
-    if helpers:  # the same code, seeing compiled helpers (which see each other) under their names
+    if helpers or linked:  # the same code, seeing compiled helpers (which see each other) under their names
         scope = dict(function.__globals__)
+        scope.update(linked)
         for h in helpers:
             scope[h.__name__] = numba.njit(types.FunctionType(h.__code__, scope, h.__name__, h.__defaults__))
         function = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__)

@@ -369,6 +369,9 @@ def test_compiled_kernel_equals_the_python_lean_path(mode, compensation):
     controller = PflController("suspended_platform", PflControllerParams(mode=mode, compensation=compensation))
     assert not controller.evaluates_compiled()  # short runs stay in Python
     assert controller.use_compiled_kernel() and controller.evaluates_compiled()
+    assert controller.evaluates_chain_model()
+    chain = controller._chain
+    controller._chain = None  # the kernel on the plant's M and h, as the Python path has them
     worst = 0.0
     for x, x_ref in random_states(5, 500, seed=5 + len(mode) + compensation):
         x[2] = x[2] * 3.0  # yaw errors beyond pi: wrapped
@@ -376,6 +379,43 @@ def test_compiled_kernel_equals_the_python_lean_path(mode, compensation):
         expected = controller._calc_wrench_python(x, x_ref)
         worst = max(worst, np.abs(u - expected).max() / np.abs(expected).max())
     assert worst < 1e-15
+    # On the compiled chain model's M and h (as shipped): their rounding only, through the law.
+    controller._chain = chain
+    worst = 0.0
+    for x, x_ref in random_states(5, 500, seed=7 + len(mode) + compensation):
+        u = controller.CalcWrench(x, x_ref)
+        expected = controller._calc_wrench_python(x, x_ref)
+        worst = max(worst, np.abs(u - expected).max() / np.abs(expected).max())
+    assert worst < 1e-12
+
+
+def test_controller_chain_model_equals_the_plant_and_leaves_the_crane_path_on_it():
+    """The compiled chain model's M and h = C qdot - tau_g equal the plant's over random states;
+    with a base acceleration fed (a crane), the compiled path keeps the plant's calls."""
+    from drake_pfl.systems import pfl_controller
+
+    if pfl_controller.compiled_kernel_3_2() is None:
+        pytest.skip("numba not installed")
+    controller = PflController("suspended_platform", PflControllerParams())
+    assert controller.use_compiled_kernel() and controller.evaluates_chain_model()
+    plant, context = controller._plant, controller._plant_context
+    for x, _ in random_states(5, 50, seed=31):
+        M_chain, h_chain = controller._chain.mass_and_bias(x)
+        plant.SetPositionsAndVelocities(context, x)
+        M = plant.CalcMassMatrix(context)
+        h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+        assert np.abs(M_chain - M).max() < 1e-13 * np.abs(M).max()
+        assert np.abs(h_chain - h).max() < 1e-13 * (1.0 + np.abs(h).max())
+    calls = []
+    mass_and_bias = controller._chain.mass_and_bias
+    controller._chain.mass_and_bias = lambda x: calls.append(x) or mass_and_bias(x)
+    x, x_ref = next(random_states(5, 1, seed=32))
+    a_W = np.array([0.3, -0.2, 0.0])
+    u_crane = controller._calc_wrench_compiled(x, x_ref, a_W)
+    assert not calls
+    np.testing.assert_allclose(u_crane, controller._calc_wrench_python(x, x_ref, a_W), rtol=1e-12)
+    controller._calc_wrench_compiled(x, x_ref)
+    assert len(calls) == 1
 
 
 def test_without_numba_the_lean_path_stays_in_python(monkeypatch):
@@ -401,7 +441,11 @@ def test_compiled_kernel_is_taken_up_after_the_warm_up_calls(monkeypatch):
     reference = PflController("suspended_platform", PflControllerParams())
     for k, (x, x_ref) in enumerate(random_states(5, 6, seed=2)):
         assert controller.evaluates_compiled() == (k >= 3)
-        np.testing.assert_array_equal(controller.CalcWrench(x, x_ref), reference._calc_wrench_python(x, x_ref))
+        u, expected = controller.CalcWrench(x, x_ref), reference._calc_wrench_python(x, x_ref)
+        if not controller.evaluates_compiled():  # the Python path itself (the third call takes it up)
+            np.testing.assert_array_equal(u, expected)
+        else:  # the kernel on the compiled chain model's M and h: their rounding
+            np.testing.assert_allclose(u, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
     assert not PflController("planar_double_pendulum", PflControllerParams()).use_compiled_kernel()
 
 

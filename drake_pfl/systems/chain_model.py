@@ -65,18 +65,16 @@ def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover (inlined by numba)
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
-    """xdot = f(x, u) and y = h(x, u) (its rows: one per row of `sensors`, none for f alone),
-    written into xdot (2 nv) and y (3 per sensor row), for the tables above and gravity g_W.
-    Plain loops: the same function runs compiled (numba) and in Python, to the same floats."""
+def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau):  # pragma: no cover (compiled)
+    """The chain's kinematics and dynamics terms at x = (q, v), written into zeroed arrays: per
+    link R_WB (R), w_WB (w), and at vdot = 0 alpha_WB (al) and a_WBo (ac), the Jacobians J_w (Jw)
+    and J_vBo (Jv) of the body origins (3 x nv each); the mass matrix M and the generalized forces
+    tau of gravity, the velocity terms, `damping` times the joints' damping and the actuation u
+    through `forces`, so that M vdot = tau."""
     n = chain.shape[0]
     nv = x.shape[0] // 2
-    R = np.zeros((n, 3, 3))  # R_WB
     p = np.zeros((n, 3))  # p_WBo
-    w = np.zeros((n, 3))  # w_WB
     v = np.zeros((n, 3))  # v_WBo
-    al = np.zeros((n, 3))  # alpha_WB at vdot = 0
-    ac = np.zeros((n, 3))  # a_WBo at vdot = 0
     ax = np.zeros((n, 3))  # the joint's axis in W
     o = np.zeros((n, 3))  # p_WMo, the origin of the joint's frame M
     R_WF = np.empty((3, 3))
@@ -170,8 +168,6 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
         e0, e1, e2 = _cross(w[k, 0], w[k, 1], w[k, 2], c0, c1, c2)
         ac[k, 0], ac[k, 1], ac[k, 2] = ao0 + d0 + e0, ao1 + d1 + e1, ao2 + d2 + e2
     # Jacobians of each body origin: J_w[k] and J_v[k] (3 x nv each).
-    Jw = np.zeros((n, 3, nv))
-    Jv = np.zeros((n, 3, nv))
     for k in range(1, n):
         j = k
         while j > 0:
@@ -184,8 +180,6 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
                 Jv[k, 0, col], Jv[k, 1, col], Jv[k, 2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
             j = int(chain[j, _PARENT])
     # M and the generalized forces tau (gravity, velocity terms, damping, actuation).
-    M = np.zeros((nv, nv))
-    tau = np.zeros(nv)
     Jc = np.empty((3, nv))
     I_W = np.empty((3, 3))
     IR = np.empty((3, 3))
@@ -242,7 +236,7 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
     for k in range(1, n):
         if chain[k, _KIND] != _FIXED:
             col = int(chain[k, _V])
-            tau[col] -= chain[k, _DAMPING] * x[nv + col]
+            tau[col] -= damping * chain[k, _DAMPING] * x[nv + col]
     rp = np.empty(3)
     dz = np.empty(3)
     for r in range(forces.shape[0]):
@@ -257,6 +251,23 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
             jp0, jp1, jp2 = Jv[k, 0, a] + c0, Jv[k, 1, a] + c1, Jv[k, 2, a] + c2
             tau[a] += F * (jp0 * dz[0] + jp1 * dz[1] + jp2 * dz[2])
             tau[a] += T * (Jw[k, 0, a] * dz[0] + Jw[k, 1, a] * dz[1] + Jw[k, 2, a] * dz[2])
+
+
+def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
+    """xdot = f(x, u) and y = h(x, u) (its rows: one per row of `sensors`, none for f alone),
+    written into xdot (2 nv) and y (3 per sensor row), for the tables above and gravity g_W.
+    Plain loops: the same function runs compiled (numba) and in Python, to the same floats."""
+    n = chain.shape[0]
+    nv = x.shape[0] // 2
+    R = np.zeros((n, 3, 3))
+    w = np.zeros((n, 3))
+    al = np.zeros((n, 3))
+    ac = np.zeros((n, 3))
+    Jw = np.zeros((n, 3, nv))
+    Jv = np.zeros((n, 3, nv))
+    M = np.zeros((nv, nv))
+    tau = np.zeros(nv)
+    _chain_terms(x, u, chain, g_W, forces, 1.0, R, w, al, ac, Jw, Jv, M, tau)
     # vdot = M^-1 tau by Cholesky (M = L L^T).
     L = np.zeros((nv, nv))
     for i in range(nv):
@@ -319,6 +330,37 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
             m2 = l2 + d2 + e2 - sensors[r, _S_VEC + 2]
         for j in range(3):
             y[3 * r + j] = R_WS[0, j] * m0 + R_WS[1, j] * m1 + R_WS[2, j] * m2
+
+
+def _mass_bias_kernel(x, chain, g_W, M, h):  # pragma: no cover (compiled)
+    """The mass matrix M (nv x nv) and h = C(q, v) v - tau_g(q) at x, the terms of M vdot + h =
+    tau_applied (no damping, no actuation: what Drake's inverse dynamics at vdot = 0 with the
+    gravity field gives), written into M and h."""
+    n = chain.shape[0]
+    nv = x.shape[0] // 2
+    for a in range(nv):
+        h[a] = 0.0
+        for b in range(nv):
+            M[a, b] = 0.0
+    tau = np.zeros(nv)
+    _chain_terms(
+        x,
+        np.zeros(0),
+        chain,
+        g_W,
+        np.zeros((0, _F_COLUMNS)),
+        0.0,
+        np.zeros((n, 3, 3)),
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        np.zeros((n, 3, nv)),
+        np.zeros((n, 3, nv)),
+        M,
+        tau,
+    )
+    for a in range(nv):
+        h[a] = -tau[a]
 
 
 def _basis_kernel(x, chain, g_W, forces, sensors, T, delta, scale, basis):  # pragma: no cover (compiled)
@@ -468,7 +510,7 @@ def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
     return rows
 
 
-_COMPILED = {}  # "model", "basis": the compiled kernels, or None without numba
+_COMPILED = {}  # "terms", "model", "mass_bias", "basis": the compiled kernels, or None without numba
 # The Jacobian basis' finite differences: the step, relative to 1 + |x_j|, about the fifth root of
 # the machine epsilon, which balances the five-point stencil's truncation (step^4) against
 # rounding (eps / step); and the size of the wrenches whose parts are taken (see _basis_kernel).
@@ -489,9 +531,33 @@ def _warm_up_model():
     return np.zeros(2), np.zeros(1), chain, np.array([0.0, 0.0, -9.81]), forces, sensors, np.zeros(2), np.zeros(3)
 
 
+def _warm_up_terms():
+    x, u, chain, g_W, forces, _, _, _ = _warm_up_model()
+    n, nv = chain.shape[0], 1
+    links = [np.zeros((n, 3, 3))] + [np.zeros((n, 3)) for _ in range(3)] + [np.zeros((n, 3, nv)) for _ in range(2)]
+    return (x, u, chain, g_W, forces, 1.0, *links, np.zeros((nv, nv)), np.zeros(nv))
+
+
+def compiled_chain_terms():
+    """`_chain_terms` compiled by numba (cached on disk), which the compiled kernels below call,
+    or None when numba is not installed or DRAKE_PFL_NO_NUMBA is set."""
+    return compiled.compiled(
+        _COMPILED,
+        "terms",
+        _chain_terms,
+        _warm_up_terms,
+        what="the compiled chain model",
+        fallback="Drake's plant",
+        helpers=(_cross,),
+    )
+
+
 def compiled_model_kernel():
     """`_model_kernel` compiled by numba (cached on disk), or None when numba is not installed or
     DRAKE_PFL_NO_NUMBA is set (then the estimator stays on its model diagram)."""
+    terms = compiled_chain_terms()
+    if terms is None:
+        return None
     return compiled.compiled(
         _COMPILED,
         "model",
@@ -500,6 +566,30 @@ def compiled_model_kernel():
         what="StateEstimator: the compiled chain model",
         fallback="the model diagram",
         helpers=(_cross,),
+        linked={"_chain_terms": terms},
+    )
+
+
+def _warm_up_mass_bias():
+    x, _, chain, g_W, _, _, _, _ = _warm_up_model()
+    M = np.zeros((1, 1))
+    return x, chain, g_W, M, np.zeros(1)
+
+
+def compiled_mass_bias_kernel():
+    """`_mass_bias_kernel` compiled by numba (cached on disk), or None (then the controller stays
+    on the plant's CalcMassMatrix and inverse dynamics)."""
+    terms = compiled_chain_terms()
+    if terms is None:
+        return None
+    return compiled.compiled(
+        _COMPILED,
+        "mass_bias",
+        _mass_bias_kernel,
+        _warm_up_mass_bias,
+        what="PflController: the compiled chain model",
+        fallback="the plant's CalcMassMatrix and inverse dynamics",
+        linked={"_chain_terms": terms},
     )
 
 
@@ -538,12 +628,13 @@ class ChainModel:
         self._nx = 2 * int(max(chain[1:, _V].max() + 1, 0)) if len(chain) > 1 else 0
         self._kernel = _model_kernel
         self._basis_kernel = _basis_kernel
+        self._mass_bias_kernel = _mass_bias_kernel
 
     @classmethod
-    def from_plant(cls, plant, propellers, sensors: SensorsConfig) -> "ChainModel | None":
+    def from_plant(cls, plant, propellers=(), sensors: SensorsConfig | None = None) -> "ChainModel | None":
         """The chain model of the finalized `plant` driven by `propellers` (Drake PropellerInfos,
-        the i-th taking u_i) and read by the IMUs of `sensors`; None when the plant is not a
-        chain this module writes (see `chain_table`)."""
+        the i-th taking u_i) and read by the IMUs of `sensors` (none: no readings); None when the
+        plant is not a chain this module writes (see `chain_table`)."""
         table = chain_table(plant)
         if table is None:
             return None
@@ -552,16 +643,16 @@ class ChainModel:
             chain,
             plant.gravity_field().gravity_vector(),
             actuation_table(propellers, row_of),
-            sensor_table(plant, sensors, row_of),
+            np.zeros((0, _S_COLUMNS)) if sensors is None else sensor_table(plant, sensors, row_of),
         )
         model._nx = plant.num_multibody_states()
         return model
 
     def use_compiled_kernel(self) -> bool:
         """Takes up the compiled kernels (numba); True if they are in use."""
-        kernel, basis = compiled_model_kernel(), compiled_basis_kernel()
-        if kernel is not None and basis is not None:
-            self._kernel, self._basis_kernel = kernel, basis
+        kernel, basis, mass_bias = compiled_model_kernel(), compiled_basis_kernel(), compiled_mass_bias_kernel()
+        if kernel is not None and basis is not None and mass_bias is not None:
+            self._kernel, self._basis_kernel, self._mass_bias_kernel = kernel, basis, mass_bias
         return self.evaluates_compiled()
 
     def evaluates_compiled(self) -> bool:
@@ -583,3 +674,11 @@ class ChainModel:
         basis = np.empty((1 + num_inputs, self._nx * self._nx + 3 * self.sensors.shape[0] * self._nx))
         self._basis_kernel(x, self.chain, self.g_W, self.forces, self.sensors, T, JACOBIAN_STEP, JACOBIAN_WRENCH, basis)
         return basis
+
+    def mass_and_bias(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """M(q) (nv x nv, column-major like Drake's CalcMassMatrix: it is symmetric) and
+        h = C(q, v) v - tau_g(q) at x (see `_mass_bias_kernel`)."""
+        nv = self._nx // 2
+        M, h = np.empty((nv, nv)), np.empty(nv)
+        self._mass_bias_kernel(x, self.chain, self.g_W, M, h)
+        return M.T, h

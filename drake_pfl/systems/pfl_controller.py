@@ -60,6 +60,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_pfl.checks import Checker
 from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mechanism, make_plant
 from drake_pfl.systems import compiled
+from drake_pfl.systems.chain_model import ChainModel
 from drake_pfl.systems.crane import base_acceleration_generalized_forces
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
@@ -576,6 +577,7 @@ def PflController_(T):
             # wraps among the positions. It is taken up after COMPILE_AFTER_CALLS calls (a short
             # run never pays numba's import and the kernel's load), or by `use_compiled_kernel`.
             self._compiled = None
+            self._chain = None  # the compiled chain model's M and h, taken up with the kernel
             fit = self._jacobian_fit
             self._compile_countdown = (
                 compiled.Countdown(COMPILE_AFTER_CALLS)
@@ -608,7 +610,40 @@ def PflController_(T):
                     )
                     self._zeros_h = np.zeros(self._n)
                     self._compiled = kernel
+                    self._chain = self._verified_chain_model()
             return self.evaluates_compiled()
+
+        # Random states at which the chain model's M and h are checked against the plant's when
+        # the compiled kernel is taken up, and the largest difference allowed, relative to the
+        # largest entry of the plant's M and 1 + that of its h.
+        CHAIN_VERIFY_STATES = 8
+        CHAIN_VERIFY_TOLERANCE = 1e-12
+
+        def _verified_chain_model(self):
+            """The plant's M and h = C qdot - tau_g as one compiled function of its chain
+            (drake_pfl/systems/chain_model.py), when it equals the plant's at
+            CHAIN_VERIFY_STATES random states (seeded); else None (the plant's calls stay)."""
+            plant, context = self._plant, self._plant_context
+            chain = ChainModel.from_plant(plant)
+            if chain is None or not chain.use_compiled_kernel():
+                return None
+            rng = np.random.default_rng(0)
+            for _ in range(self.CHAIN_VERIFY_STATES):
+                x = rng.uniform(-math.pi, math.pi, 2 * self._n)
+                plant.SetPositionsAndVelocities(context, x)
+                M = plant.CalcMassMatrix(context)
+                h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+                M_chain, h_chain = chain.mass_and_bias(x)
+                if np.abs(M_chain - M).max() > self.CHAIN_VERIFY_TOLERANCE * np.abs(M).max() or np.abs(
+                    h_chain - h
+                ).max() > self.CHAIN_VERIFY_TOLERANCE * (1.0 + np.abs(h).max()):
+                    return None
+            return chain
+
+        def evaluates_chain_model(self) -> bool:
+            """True if the compiled path takes M and h from the compiled chain model instead of
+            the plant (when no base acceleration is fed)."""
+            return self.evaluates_compiled() and self._chain is not None
 
         def output_jacobian(self, x) -> list[float]:
             """J_y (n_y x n_y, row-major Python floats) at the state x, as the lean path uses
@@ -649,19 +684,24 @@ def PflController_(T):
             not vouch for its wrench (a refusal, a non-finite value: the same decisions)."""
             if not math.isfinite(sum(x.tolist())):  # the plant refuses a non-finite state
                 return self._calc_wrench_python(x, x_ref, a_W)
-            plant, context = self._plant, self._plant_context
-            plant.SetPositionsAndVelocities(context, x)
-            M = plant.CalcMassMatrix(context)
-            if self._compensation:
-                if self._h_by_inverse_dynamics:
-                    plant.CalcForceElementsContribution(context, self._forces)
-                    h = plant.CalcInverseDynamics(context, self._zero_vdot, self._forces)
-                else:
-                    h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
-                if a_W is not None:  # gravity g - a_W (docs/crane.md)
-                    h = h - self._base_acceleration_term(a_W)
+            if self._chain is not None and a_W is None:  # M and h from the compiled chain model
+                M, h = self._chain.mass_and_bias(x)
+                if not self._compensation:
+                    h = self._zeros_h
             else:
-                h = self._zeros_h
+                plant, context = self._plant, self._plant_context
+                plant.SetPositionsAndVelocities(context, x)
+                M = plant.CalcMassMatrix(context)
+                if self._compensation:
+                    if self._h_by_inverse_dynamics:
+                        plant.CalcForceElementsContribution(context, self._forces)
+                        h = plant.CalcInverseDynamics(context, self._zero_vdot, self._forces)
+                    else:
+                        h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+                    if a_W is not None:  # gravity g - a_W (docs/crane.md)
+                        h = h - self._base_acceleration_term(a_W)
+                else:
+                    h = self._zeros_h
             position, jacobian, gains, wrap, coupling, max_cond = self._compiled_args
             u, ok = self._compiled(M, h, x, x_ref, x.item(position), jacobian, gains, wrap, coupling, max_cond)
             if ok:

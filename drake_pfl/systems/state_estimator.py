@@ -28,6 +28,13 @@ COMPILE_AFTER_SAMPLES samples (`use_compiled_kernel` at once; DRAKE_PFL_NO_NUMBA
 the same formulas as the numpy path, equal to it to rounding (S^-1 by elimination instead of
 Eigen's inverse); any other case, or a result that is not finite, takes the numpy path.
 
+With a `chain_model` (drake_pfl/systems/chain_model.py: the same model as one compiled function
+of the plant's joint chain, its propellers and its IMUs, which the builder makes), checked against
+the model diagram at construction, the same take-up also moves f and h onto it (about 6 us a call
+against 24 us through the diagram), and the Jacobian basis onto its five-point central differences
+(equal to the AutoDiffXd basis to about 1e-12 relative, in a third of its time): the estimated
+trajectories stay those of the diagram path to about 1e-14 rad (tests/test_chain_model.py).
+
 The output `state` is x̂_{k|k}, computed from the state and the inputs at t_k, so the
 controller acts on the reading of the same instant; the discrete update stores it.
 

@@ -252,7 +252,8 @@ def estimator_cost_us(scenario, calls=300, *, compiled=False) -> tuple[float, fl
     samples (a stored Jacobian basis, the controller's wrench, noisy readings), its
     inputs fixed, so upstream systems are not counted; each call sets the sample index
     (which invalidates the cached step) and evaluates the step. `compiled`: with the
-    update's compiled kernel (numba) taken up first, else on the numpy path."""
+    compiled kernels (numba: the update, and f, h and the Jacobian basis on the chain model)
+    taken up first, else on the numpy path and the model diagram."""
     from drake_pfl.builder import ESTIMATOR, CreateScenarioContext, MakeSuspendedPlatformDiagram
 
     diagram = MakeSuspendedPlatformDiagram(scenario)
@@ -449,8 +450,8 @@ def main():
         plain, refresh = min(estimator_cost_us(estimated, compiled=compiled) for _ in range(args.repeats))
         mean = ((p - 1) * plain + refresh) / p
         print(
-            f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the AutoDiff Jacobian "
-            f"refresh every {p} steps: {mean:.1f} us on average"
+            f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the Jacobian refresh every "
+            f"{p} steps ({'the chain model' if compiled else 'AutoDiffXd'}): {mean:.1f} us on average"
         )
     f_diagram, h_diagram, f_chain, h_chain = model_cost_us(estimated)
     print(

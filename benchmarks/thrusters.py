@@ -9,9 +9,9 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
               shared machine the CPU time of the process is the steadier figure). The same
-              thruster loop without the motor lag (time_constant 0): what its states cost. Also the
-              thruster loop with the same loggers but `u_realized` (CPU time): what logging
-              the port costs against computing it after the run (`realized_wrench`).
+              thruster loop without the motor lag (time_constant 0): what its states cost.
+              (`simulate` logs the thrust and the command only; `u_realized` is computed from
+              them after the run, `realized_wrench`.)
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
               on feasible and on infeasible wrenches (scaled by the documented priority);
               the `ThrustAllocation` system's `CalcThrustCommand` (compiled kernel, and the
@@ -28,11 +28,7 @@ import time
 
 import numpy as np
 from machine_info import load_average, machine
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
-from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import simulate
@@ -98,24 +94,6 @@ def allocation_figures(calls: int) -> list[tuple[str, float]]:
     return rows
 
 
-def _without_u_realized_log(scenario, duration: float) -> float:
-    """CPU time of simulate()'s loop (station, the same loggers, simulator config, initial
-    state) with every thruster output logged but `u_realized`, which a study can compute
-    after the run from the logged state and thrust (`thrusters.realized_wrench`)."""
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeSuspendedPlatformDiagram(scenario))
-    period = 1.0 / scenario.controller.rate_hz
-    for name in ("state", "wrench", "thrust", "thrust_command"):
-        LogVectorOutput(station.GetOutputPort(name), builder, publish_period=period)
-    simulator = Simulator(builder.Build())
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    SetScenarioState(station, station.GetMyMutableContextFromRoot(simulator.get_mutable_context()), scenario)
-    simulator.Initialize()
-    start = time.process_time()
-    simulator.AdvanceTo(duration)
-    return time.process_time() - start
-
-
 def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]]:
     """(wall, CPU) seconds, best of `repeats`, per configuration."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
@@ -126,7 +104,7 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
     # COMPILE_AFTER_CALLS samples).
     PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
     ThrustAllocation("suspended_platform", four_thrusters()).use_compiled_kernel()
-    best = {name: (np.inf, np.inf) for name in (*scenarios, "no_u_realized_log")}
+    best = {name: (np.inf, np.inf) for name in scenarios}
     for _ in range(repeats):
         for name, scenario in scenarios.items():
             start, cpu = time.perf_counter(), time.process_time()
@@ -135,8 +113,6 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
             if result.outcome != "completed":
                 raise RuntimeError(f"{name}: {result.outcome} ({result.reason})")
             best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
-        cpu = _without_u_realized_log(scenarios["case_a_thrusters"], duration)
-        best["no_u_realized_log"] = (np.nan, min(best["no_u_realized_log"][1], cpu))
     return best
 
 
@@ -164,8 +140,6 @@ def main(argv=None) -> None:
             f"({lag_cpu / ideal_cpu:.2f} x ideal: the lag's four states cost "
             f"{1e6 * (thrusters_cpu - lag_cpu) / (per_s * 1000):.0f} us per 1 ms sample)"
         )
-        no_log = best["no_u_realized_log"][1]
-        print(f"  case_a_thrusters without the u_realized log (CPU): {no_log:.2f} s, {no_log / ideal_cpu:.2f} x ideal")
     print("\nper call [us], best of 5 rounds:")
     for label, us in allocation_figures(args.calls):
         print(f"  {label:<60s} {us:8.1f}")

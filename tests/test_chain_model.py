@@ -3,13 +3,14 @@ diagram's f and h, Drake's dynamics for prismatic joints, damping and welded mas
 kernel against its Python run, and the estimator's use of it."""
 
 import dataclasses
+import math
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant, PropellerInfo
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.multibody.tree import (
     BallRpyJoint,
     FixedOffsetFrame,
@@ -19,13 +20,15 @@ from pydrake.multibody.tree import (
     RevoluteJoint,
     RotationalInertia,
     SpatialInertia,
+    WeldJoint,
 )
+from pydrake.systems.framework import DiagramBuilder
 
-from drake_pfl.builder import MakeEstimatorChainModel, MakeEstimatorModel
+from drake_pfl.builder import ESTIMATOR, MakeEstimatorChainModel, MakeEstimatorModel
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import simulate
+from drake_pfl.studies.simulate import advance, build_run, collect
 from drake_pfl.systems.chain_model import ChainModel
-from drake_pfl.systems.sensors import ImuConfig, SensorNoise, SensorsConfig
+from drake_pfl.systems.sensors import ImuConfig, SensorNoise, SensorsConfig, add_imus
 from drake_pfl.systems.state_estimator import StateEstimator
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
@@ -67,12 +70,14 @@ def test_chain_model_equals_the_model_diagram(name):
         assert_relative(chain.h(x, u), h, 1e-12)
 
 
+@pytest.mark.parametrize("sensors", [MOUNTED, SensorsConfig()], ids=["mounted", "default"])
 @pytest.mark.parametrize("name", ["case_a_estimated", "crane_pfl_c"])
-def test_finite_difference_jacobian_basis_equals_the_autodiff_one(name):
+def test_finite_difference_jacobian_basis_equals_the_autodiff_one(name, sensors):
     """The chain model's basis of F = I + T A and H (five-point differences, compiled) against
-    the estimator's AutoDiffXd one through the model diagram, block by block, relative to each
-    block's largest entry."""
-    scenario = dataclasses.replace(load_scenario(DIAGRAMS / f"{name}.yaml"), sensors=MOUNTED)
+    the estimator's AutoDiffXd one through the model diagram, block by block, relative to that
+    block's largest entry over the rows (a block may be zero: with the default IMUs on the yaw
+    axis, the torque's part of the readings)."""
+    scenario = dataclasses.replace(load_scenario(DIAGRAMS / f"{name}.yaml"), sensors=sensors)
     model = MakeEstimatorModel(scenario)
     chain = MakeEstimatorChainModel(model, scenario)
     nx, nu = model.CreateDefaultContext().num_continuous_states(), model.GetInputPort("wrench").size()
@@ -84,10 +89,10 @@ def test_finite_difference_jacobian_basis_equals_the_autodiff_one(name):
         x = rng.uniform(-1.0, 1.0, nx)
         ours, theirs = chain.jacobian_basis(x, nu, 1e-3), estimator._jacobian_basis(x)
         assert ours.shape == theirs.shape
-        for row_ours, row_theirs in zip(ours, theirs):
-            for block in (slice(0, nx * nx), slice(nx * nx, None)):
-                scale = max(np.abs(row_theirs[block]).max(), 1e-3)
-                assert np.abs(row_ours[block] - row_theirs[block]).max() / scale < 1e-9
+        for block in (slice(0, nx * nx), slice(nx * nx, None)):
+            scale = np.abs(theirs[:, block]).max()
+            for row_ours, row_theirs in zip(ours, theirs):
+                assert np.abs(row_ours[block] - row_theirs[block]).max() < 1e-9 * scale
 
 
 def prismatic_damped_welded_chain():
@@ -171,6 +176,102 @@ def test_chain_model_equals_drake_for_prismatic_damped_and_welded_links():
         assert_relative(chain.h(x, u), expected, 1e-12)
 
 
+def drake_chain_with_offset_frames(*, reverse_order=False, massless_middle=False):
+    """A chain whose joints' frames on the child are not the body frames, a prismatic joint
+    under a rotating parent, a weld with offset frames, damping everywhere, bodies added in
+    either order (a massless middle one optionally), driven by Drake's `Propeller` (two, one
+    with a negative moment ratio) and read by the project's IMUs (add_imus, turned and offset):
+    one diagram with input `wrench` and output `measurement`, like the estimator's model."""
+    plant = MultibodyPlant(time_step=0.0)
+
+    def body(name, mass, p_BoBcm, I):
+        if mass == 0.0:
+            return plant.AddRigidBody(name, SpatialInertia.Zero())
+        return plant.AddRigidBody(name, SpatialInertia.MakeFromCentralInertia(mass, p_BoBcm, RotationalInertia(*I)))
+
+    inertias = {
+        "cart": (2.0, [0.1, 0.0, 0.05], [0.03, 0.04, 0.05, 0.001, -0.002, 0.003]),
+        "platform": (1.5, [0.02, -0.01, 0.03], [0.02, 0.03, 0.04, 0.001, 0.0, -0.001]),
+        "middle": (0.0 if massless_middle else 0.3, [0.0, 0.0, -0.2], [0.001, 0.001, 0.0005]),
+        "load": (1.2, [0.01, -0.02, 0.0], [0.002, 0.003, 0.004]),
+    }
+    names = list(inertias)[::-1] if reverse_order else list(inertias)
+    bodies = {name: body(name, *inertias[name]) for name in names}
+
+    def frame(name, on, rpy, p):
+        return plant.AddFrame(FixedOffsetFrame(name, on.body_frame(), RigidTransform(RollPitchYaw(rpy), p)))
+
+    world, b = plant.world_body(), bodies
+    joints = [
+        PrismaticJoint(
+            "slider",
+            frame("rail", world, [0.1, 0.2, 0.3], [0.5, 0.0, 1.0]),
+            frame("cart_in", b["cart"], [0.3, -0.1, 0.2], [0.05, 0.02, -0.01]),
+            [0.6, 0.8, 0.0],
+            damping=0.7,
+        ),
+        RevoluteJoint(
+            "hinge",
+            frame("cart_out", b["cart"], [0.3, -0.2, 0.1], [0.05, 0.1, -0.02]),
+            frame("platform_in", b["platform"], [-0.4, 0.1, 0.6], [0.03, -0.04, 0.07]),
+            [0.0, 0.6, 0.8],
+            damping=0.3,
+        ),
+        RevoluteJoint(
+            "elbow",
+            frame("platform_out", b["platform"], [0.0, 0.5, 0.0], [0.0, 0.0, -0.1]),
+            frame("middle_in", b["middle"], [0.2, 0.0, -0.3], [0.0, 0.01, 0.02]),
+            [1.0, 0.0, 0.0],
+            damping=0.1,
+        ),
+        PrismaticJoint(
+            "telescope",
+            frame("middle_out", b["middle"], [-0.2, 0.4, 0.0], [0.03, 0.0, -0.5]),
+            frame("load_in", b["load"], [0.1, 0.2, -0.3], [0.02, -0.03, 0.04]),
+            [0.0, 0.0, 1.0],
+            damping=0.2,
+        ),
+    ]
+    for joint in joints:
+        plant.AddJoint(joint)
+    weight = body("weight", 0.8, [0.01, 0.02, 0.03], [0.001, 0.002, 0.003])
+    plant.AddJoint(
+        WeldJoint(
+            "weld",
+            frame("platform_weld", b["platform"], [0.1, 0.0, 0.2], [0.1, 0.0, 0.0]),
+            frame("weight_in", weight, [0.0, 0.3, -0.1], [0.02, 0.0, 0.01]),
+            RigidTransform(RollPitchYaw(0.2, 0.1, 0.0), [0.0, 0.05, -0.1]),
+        )
+    )
+    plant.Finalize()
+    propellers = [
+        PropellerInfo(b["platform"].index(), RigidTransform(RollPitchYaw(0.4, 0.2, 0.0), [0.0, 0.1, -0.2]), 1.0, 0.3),
+        PropellerInfo(b["load"].index(), RigidTransform(RollPitchYaw(-0.3, 0.0, 0.5), [0.02, 0.0, 0.1]), 0.7, -0.2),
+    ]
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    rotors = builder.AddSystem(Propeller(propellers))
+    builder.Connect(plant.get_body_poses_output_port(), rotors.get_body_poses_input_port())
+    builder.Connect(rotors.get_spatial_forces_output_port(), plant.get_applied_spatial_force_input_port())
+    builder.ExportInput(rotors.get_command_input_port(), "wrench")
+    measurement, _ = add_imus(builder, plant, MOUNTED, with_noise=False)
+    builder.ExportOutput(measurement, "measurement")
+    return plant, builder.Build(), propellers
+
+
+@pytest.mark.parametrize("variant", [{}, {"reverse_order": True}, {"massless_middle": True}])
+def test_chain_model_equals_drake_with_offset_joint_frames_propellers_and_imus(variant):
+    plant, diagram, propellers = drake_chain_with_offset_frames(**variant)
+    chain = ChainModel.from_plant(plant, propellers, MOUNTED)
+    assert chain is not None
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        x, u = rng.uniform(-1.5, 1.5, 8), rng.uniform(-20.0, 20.0, 2)
+        f, h = diagram_f_h(diagram, x, u)
+        assert_relative(chain.f(x, u), f, 1e-12)
+        assert_relative(chain.h(x, u), h, 1e-12)
+
+
 def test_compiled_kernel_equals_its_python_run_to_the_bit():
     scenario = dataclasses.replace(load_scenario(DIAGRAMS / "case_a_estimated.yaml"), sensors=MOUNTED)
     model = MakeEstimatorModel(scenario)
@@ -197,36 +298,60 @@ def test_unsupported_plants_have_no_chain_model():
     plant.AddForceElement(LinearSpringDamper(plant.world_body(), [0, 0, 0], body, [0, 0, 0], 1.0, 10.0, 0.1))
     plant.Finalize()
     assert ChainModel.from_plant(plant, [], LoadImuOnly()) is None
+    for case in ("reflected rotor inertia", "gravity off"):
+        plant = MultibodyPlant(time_step=0.0)
+        instance = plant.AddModelInstance("arm")
+        body = plant.AddRigidBody("bob", instance, SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+        joint = plant.AddJoint(RevoluteJoint("pin", plant.world_frame(), body.body_frame(), np.array([1.0, 0.0, 0.0])))
+        if case == "gravity off":
+            plant.mutable_gravity_field().set_enabled(instance, False)
+        else:
+            actuator = plant.AddJointActuator("motor", joint)
+            actuator.set_default_rotor_inertia(0.5)
+            actuator.set_default_gear_ratio(2.0)
+        plant.Finalize()
+        assert ChainModel.from_plant(plant) is None, case
 
 
-def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged():
+def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged(monkeypatch):
     """30 s of case_a_estimated would be the full check; 4 s cover the take-up (sample 2000)."""
-    scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
-    with_chain = simulate(scenario=scenario, t_final=4.0)
-    original = MakeEstimatorChainModel
     import drake_pfl.builder as builder
+    from drake_pfl.systems.chain_model import compiled_model_kernel
 
-    builder.MakeEstimatorChainModel = lambda model, scenario: None
-    try:
-        without = simulate(scenario=scenario, t_final=4.0)
-    finally:
-        builder.MakeEstimatorChainModel = original
+    if compiled_model_kernel() is None:
+        pytest.skip("numba is not available")
+    scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
+    run = build_run(scenario)
+    estimator = run.station.GetSubsystemByName(ESTIMATOR)
+    with_chain = collect(run, advance(run, 4.0))
+    assert estimator.model_evaluates_compiled()
+    monkeypatch.setattr(builder, "MakeEstimatorChainModel", lambda model, scenario: None)
+    run = build_run(scenario)
+    without = collect(run, advance(run, 4.0))
+    assert not run.station.GetSubsystemByName(ESTIMATOR).model_evaluates_compiled()
     assert with_chain.completed and without.completed
     np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(with_chain.estimation.x_hat, without.estimation.x_hat, rtol=0, atol=1e-12)
 
 
-def test_a_chain_model_that_disagrees_is_left_out_with_a_warning():
+@pytest.mark.parametrize("corrupt", [1.01, math.nan])
+def test_a_chain_model_that_disagrees_is_left_out_with_a_warning(corrupt):
+    """Checked when taken up (the compiled kernel against the model diagram): a load 1 % off, or
+    a NaN mass, leaves f, h and the Jacobians on the diagram."""
+    from drake_pfl.systems.chain_model import compiled_model_kernel
+
+    if compiled_model_kernel() is None:
+        pytest.skip("numba is not available")
     scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
     model = MakeEstimatorModel(scenario)
     chain = MakeEstimatorChainModel(model, scenario)
     chain.chain = chain.chain.copy()
-    chain.chain[-1, 32] *= 1.01  # the load's mass 1 % off
+    chain.chain[-1, 32] *= corrupt  # the load's mass (column _MASS)
+    estimator = StateEstimator(
+        model, scenario.sensors, scenario.estimator, period=1e-3, x0=np.zeros(10), chain_model=chain
+    )
     with pytest.warns(UserWarning, match="differs from the model diagram"):
-        estimator = StateEstimator(
-            model, scenario.sensors, scenario.estimator, period=1e-3, x0=np.zeros(10), chain_model=chain
-        )
-    estimator.use_compiled_kernel()
+        estimator.use_compiled_kernel()
     assert not estimator.model_evaluates_compiled()
     good = StateEstimator(
         model,
@@ -238,5 +363,25 @@ def test_a_chain_model_that_disagrees_is_left_out_with_a_warning():
     )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        taken = good.use_compiled_kernel()
-    assert good.model_evaluates_compiled() == taken
+        good.use_compiled_kernel()
+    assert good.model_evaluates_compiled()
+
+
+def test_a_controller_chain_model_with_a_nan_mass_is_left_out(monkeypatch):
+    from drake_pfl.systems import chain_model
+    from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
+
+    if chain_model.compiled_mass_bias_kernel() is None:
+        pytest.skip("numba is not available")
+    original = ChainModel.from_plant
+
+    def corrupted(plant, *args, **kwargs):
+        model = original(plant, *args, **kwargs)
+        model.chain = model.chain.copy()
+        model.chain[-1, 32] = math.nan
+        return model
+
+    controller = PflController("suspended_platform", PflControllerParams())
+    monkeypatch.setattr(ChainModel, "from_plant", staticmethod(corrupted))
+    assert controller.use_compiled_kernel()
+    assert not controller.evaluates_chain_model()

@@ -336,11 +336,16 @@ def test_compiled_update_equals_the_numpy_path():
 
 def test_compiled_update_in_the_loop_equals_the_numpy_path(monkeypatch):
     """0.3 s of the closed loop on estimated state with the compiled update from the
-    first sample against the numpy path throughout: the same estimates to rounding."""
+    first sample against the numpy path throughout: the same estimates to rounding. (f, h and
+    the Jacobians stay on the model diagram here: the chain model's own in-loop check is in
+    tests/test_chain_model.py; from the first sample its finite-difference basis would meet the
+    gain's sensitivity at k = 0, see above.)"""
+    import drake_pfl.builder as builder
     from drake_pfl.systems import state_estimator
 
     if state_estimator.compiled_ekf_kernel() is None:
         pytest.skip("numba not available (or DRAKE_PFL_NO_NUMBA)")
+    monkeypatch.setattr(builder, "MakeEstimatorChainModel", lambda model, scenario: None)
     runs = {}
     for after in (10**9, 1):
         monkeypatch.setattr(state_estimator, "COMPILE_AFTER_SAMPLES", after)

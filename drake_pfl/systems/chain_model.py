@@ -30,7 +30,7 @@ they differ by more than its tolerance.
 import math
 
 import numpy as np
-from pydrake.multibody.tree import BodyIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 
 from drake_pfl.systems import compiled
 from drake_pfl.systems.sensors import BODY_OF_IMU, SensorsConfig, measurement_channels
@@ -420,8 +420,16 @@ def _row_of(X) -> np.ndarray:
 def chain_table(plant) -> tuple[np.ndarray, dict] | None:
     """The chain table of every body of the finalized `plant` (see _PARENT ..) and each body
     index's row, or None when a joint is not a weld, a revolute or a prismatic joint, when q and
-    v differ in size, or when the plant has a force element besides gravity."""
+    v differ in size, when the plant has a force element besides gravity, gravity off for a
+    model instance or a joint actuator with reflected rotor inertia (none written here)."""
     if plant.num_force_elements() != 1 or plant.num_positions() != plant.num_velocities():
+        return None
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        if actuator.default_rotor_inertia() * actuator.default_gear_ratio() ** 2 != 0.0:
+            return None
+    gravity = plant.gravity_field()
+    if not all(gravity.is_enabled(ModelInstanceIndex(i)) for i in range(plant.num_model_instances())):
         return None
     inboard = {}
     for index in plant.GetJointIndices():

@@ -58,14 +58,19 @@ def _compile(function, warm_up_args, what, fallback, helpers, linked, options):
         import numba
     except ImportError:
         return None
-    if helpers or linked:  # the same code, seeing compiled helpers (which see each other) under their names
-        scope = dict(function.__globals__)
-        scope.update(linked)
-        for h in helpers:
-            scope[h.__name__] = numba.njit(types.FunctionType(h.__code__, scope, h.__name__, h.__defaults__))
-        function = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__)
-    kernel = numba.njit(cache=True, **options)(function)
+    # numba's cache checks the timestamp of the kernel's own source file only: helpers and linked
+    # kernels from another module would go stale in it after an edit there.
+    for f in (*helpers, *(k.py_func for k in linked.values())):
+        if f.__module__ != function.__module__:
+            raise ValueError(f"{what}: {f.__name__} is not in {function.__module__}, the kernel's module")
     try:  # compiles (or loads) it for the argument types of the system's calls
+        if helpers or linked:  # the same code, seeing compiled helpers (which see each other) under their names
+            scope = dict(function.__globals__)
+            scope.update(linked)
+            for h in helpers:
+                scope[h.__name__] = numba.njit(types.FunctionType(h.__code__, scope, h.__name__, h.__defaults__))
+            function = types.FunctionType(function.__code__, scope, function.__name__, function.__defaults__)
+        kernel = numba.njit(cache=True, **options)(function)
         kernel(*warm_up_args())
     except Exception as e:  # e.g. no writable cache
         warnings.warn(f"{what} is not available ({e}); using {fallback}", stacklevel=4)

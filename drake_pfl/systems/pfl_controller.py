@@ -634,9 +634,9 @@ def PflController_(T):
                 M = plant.CalcMassMatrix(context)
                 h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
                 M_chain, h_chain = chain.mass_and_bias(x)
-                if np.abs(M_chain - M).max() > self.CHAIN_VERIFY_TOLERANCE * np.abs(M).max() or np.abs(
-                    h_chain - h
-                ).max() > self.CHAIN_VERIFY_TOLERANCE * (1.0 + np.abs(h).max()):
+                M_far = np.abs(M_chain - M).max() / np.abs(M).max()
+                h_far = np.abs(h_chain - h).max() / (1.0 + np.abs(h).max())
+                if not (M_far <= self.CHAIN_VERIFY_TOLERANCE and h_far <= self.CHAIN_VERIFY_TOLERANCE):  # NaN fails
                     return None
             return chain
 

@@ -4,10 +4,11 @@ magnetometer) and the load's IMU (MPU-9250: accelerometer, gyroscope).
 Accelerometers and gyroscopes are Drake's `Accelerometer` and `Gyroscope` on the plant's
 body pose, velocity and acceleration ports; the magnetometer is an `Accelerometer` at rest
 (see `add_magnetometer`), so every sensor is C++.
-Noise is added with Drake primitives: per sensor a seeded Gaussian `RandomSource` scaled by
-a `Gain` (white noise), a `ConstantVectorSource` (constant bias) and, optionally, a second
-`RandomSource` integrated by an `Integrator` (bias random walk). The seeds come from the
-diagram's random context (`Diagram.SetRandomContext` with the scenario's `random_seed`).
+Noise is added with Drake primitives (`_add_noise`): per sensor a seeded Gaussian `RandomSource`
+(white noise) and, optionally, a second one scaled by a `Gain` and integrated by an `Integrator`
+(bias random walk); one `Gain` scales the white noise of all channels, one `ConstantVectorSource`
+holds their constant biases, and one `Adder` sums clean + white + bias + walk. The seeds come
+from the diagram's random context (`Diagram.SetRandomContext` with the scenario's `random_seed`).
 
 Measurement vector (sensor frames), `MEASUREMENT_LAYOUT` order:
   platform accelerometer (3, m/s^2, specific force), platform gyroscope (3, rad/s),

@@ -29,11 +29,15 @@ the same formulas as the numpy path, equal to it to rounding (S^-1 by eliminatio
 Eigen's inverse); any other case, or a result that is not finite, takes the numpy path.
 
 With a `chain_model` (drake_pfl/systems/chain_model.py: the same model as one compiled function
-of the plant's joint chain, its propellers and its IMUs, which the builder makes), checked against
-the model diagram at construction, the same take-up also moves f and h onto it (about 6 us a call
-against 24 us through the diagram), and the Jacobian basis onto its five-point central differences
-(equal to the AutoDiffXd basis to about 1e-12 relative, in a third of its time): the estimated
-trajectories stay those of the diagram path to about 1e-14 rad (tests/test_chain_model.py).
+of the plant's joint chain, its propellers and its IMUs, which the builder makes), the same take-up
+also moves f and h onto it (about 6 us a call against 24 us through the diagram) and the Jacobian
+basis onto its five-point central differences (in a third of the AutoDiffXd basis' time), once the
+compiled chain model is checked against the model diagram there (f, h at CHAIN_VERIFY_STATES
+random states, the basis at one; a NaN fails; it is left out with a warning if it differs). This
+holds also with sensors at lower rates, where the update itself stays in numpy. The estimated
+trajectories stay those of the diagram path to about 1e-14 rad (tests/test_chain_model.py). At the
+chain's singular configuration (q2 = ±pi/2) the chain model's f is NaN where the diagram's was a
+huge finite number; either way the filter fails there, now with its "non-finite" error.
 
 The output `state` is x̂_{k|k}, computed from the state and the inputs at t_k, so the
 controller acts on the reading of the same instant; the discrete update stores it.
@@ -190,7 +194,7 @@ class StateEstimator(LeafSystem):
         # (and without them) the numpy path and the model diagram.
         self._kernel = None
         self._kernel_countdown = compiled.Countdown(COMPILE_AFTER_SAMPLES)
-        self._chain = chain_model if chain_model is not None and self._chain_agrees(chain_model) else None
+        self._chain = chain_model  # checked against the model diagram when taken up
         self._chain_in_use = False
         # The unit wrenches of the Jacobian refresh: u = 0, then each e_i.
         self._basis_wrenches = [u * AutoDiffXd(1.0) for u in np.vstack((np.zeros(nu), np.eye(nu)))]
@@ -284,7 +288,10 @@ class StateEstimator(LeafSystem):
         if self._kernel is None and self._every_channel_every_sample:
             self._kernel = compiled_ekf_kernel()
         if self._chain is not None and not self._chain_in_use:
-            self._chain_in_use = self._chain.use_compiled_kernel()
+            if self._chain.use_compiled_kernel() and self._chain_agrees(self._chain):
+                self._chain_in_use = True
+            else:
+                self._chain = None
         return self._kernel is not None
 
     def evaluates_compiled(self) -> bool:
@@ -296,23 +303,40 @@ class StateEstimator(LeafSystem):
         return self._chain_in_use
 
     def _chain_agrees(self, chain: ChainModel) -> bool:
-        """The chain model's f and h equal the model diagram's at CHAIN_VERIFY_STATES random
-        states and wrenches (seeded) to CHAIN_VERIFY_TOLERANCE; a warning names the worst if not."""
+        """The chain model's (compiled) f and h equal the model diagram's at CHAIN_VERIFY_STATES
+        random states and wrenches (seeded), and its Jacobian basis the AutoDiffXd one at the
+        first, to CHAIN_VERIFY_TOLERANCE; a warning names the worst difference if not (a NaN
+        counts as infinitely far)."""
         rng = np.random.default_rng(0)
         worst = 0.0
-        for _ in range(self.CHAIN_VERIFY_STATES):
+
+        def farther(ours, theirs):
+            if ours.shape != theirs.shape:
+                return math.inf
+            far = float(np.max(np.abs(ours - theirs) / (1.0 + np.abs(theirs)), initial=0.0))
+            return far if far <= math.inf else math.inf  # NaN -> inf
+
+        for i in range(self.CHAIN_VERIFY_STATES):
             x, u = rng.uniform(-1.0, 1.0, self._nx), rng.uniform(-100.0, 100.0, self._nu)
             self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
-            for ours, theirs in ((chain.f(x, u), self._f(x)), (chain.h(x, u), self._h(x))):
+            worst = max(worst, farther(chain.f(x, u), self._f(x)), farther(chain.h(x, u), self._h(x)))
+            if i == 0:
+                # The basis, each block relative to its row's largest entry of that block in row 0
+                # (a block may be zero: the torque's part of an IMU reading at the yaw axis).
+                ours, theirs = chain.jacobian_basis(x, self._nu, self._T), self._jacobian_basis(x)
                 if ours.shape != theirs.shape:
                     worst = math.inf
-                    break
-                worst = max(worst, float(np.max(np.abs(ours - theirs) / (1.0 + np.abs(theirs)), initial=0.0)))
+                else:
+                    m = self._nx * self._nx
+                    for block in (slice(0, m), slice(m, None)):
+                        scale = 1.0 + np.abs(theirs[:, block]).max()
+                        far = float(np.abs(ours[:, block] - theirs[:, block]).max()) / scale
+                        worst = max(worst, far if far <= math.inf else math.inf)
         if worst <= self.CHAIN_VERIFY_TOLERANCE:
             return True
         warnings.warn(
             f"StateEstimator: the chain model differs from the model diagram by {worst:.3g} (relative, "
-            f"more than {self.CHAIN_VERIFY_TOLERANCE:g}); f and h stay on the diagram",
+            f"more than {self.CHAIN_VERIFY_TOLERANCE:g}); f, h and the Jacobians stay on the diagram",
             stacklevel=3,
         )
         return False
@@ -352,12 +376,18 @@ class StateEstimator(LeafSystem):
     def _CalcStep(self, context, value):
         T, nx, ny = self._T, self._nx, self._ny
         state = context.get_discrete_state()
-        x = state.value(self._x_index)
-        P = state.value(self._P_index).reshape(nx, nx)
+        # Copies: the context's arrays are read-only views, which numba would compile a second
+        # signature of each kernel for.
+        x = state.value(self._x_index).copy()
+        P = state.value(self._P_index).reshape(nx, nx).copy()
         k = int(state.value(self._k_index)[0])
         skipped = int(state.value(self._skipped_index)[0])
         u = self._wrench_in.Eval(context)
         y = self._measurement_in.Eval(context)
+        countdown = self._kernel_countdown
+        if countdown is not None and countdown.due():
+            # First: its check of the chain model moves the model diagram's state and wrench.
+            self.use_compiled_kernel()
         if self._chain_in_use:
             chain = self._chain
             f, h = (lambda x: chain.f(x, u)), (lambda x: chain.h(x, u))
@@ -367,16 +397,12 @@ class StateEstimator(LeafSystem):
         if k > 0:  # predict over [t_{k-1}, t_k) under u_{k-1}
             k1 = f(x)
             x = x + (0.5 * T) * (k1 + f(x + T * k1))
-        else:  # no prediction: copies, not views of the context's state
-            x, P = x.copy(), P.copy()
+
         refreshed = k % self._jacobian_period == 0
         if refreshed:
             basis = self._chain.jacobian_basis(x, self._nu, T) if self._chain_in_use else self._jacobian_basis(x)
         else:
-            basis = state.value(self._basis_index).reshape(1 + self._nu, -1)
-        countdown = self._kernel_countdown
-        if countdown is not None and countdown.due():
-            self.use_compiled_kernel()
+            basis = state.value(self._basis_index).reshape(1 + self._nu, -1).copy()
         if self._kernel is not None and self._every_channel_every_sample and math.isfinite(sum(y.tolist())):
             # The common case compiled: every channel due and finite.
             x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, h(x), k > 0)

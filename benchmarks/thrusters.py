@@ -10,6 +10,8 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
               shared machine the CPU time of the process is the steadier figure). The same
               thruster loop without the motor lag (time_constant 0): what its states cost.
+              Then the floor, without a controller (half the duration): the ideal actuation, the
+              thrusters' C++ primitives alone and the whole thruster block (with the allocation).
               (`simulate` logs the thrust and the command only; `u_realized` is computed from
               them after the run, `realized_wrench`.)
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
@@ -116,6 +118,80 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
     return best
 
 
+def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
+    """CPU seconds (best of `repeats`) of the plant with its actuation fed a constant command
+    through a C++ ZeroOrderHold at 1 kHz, no controller: the ideal actuation (a Propeller of
+    u's components), the thrusters' C++ primitives alone (hold, motor lag, limits, the four
+    rotors' Propeller) and the whole thruster block (MakeThrusters: with the allocation, fed the
+    plant's state). Case A's integrator and initial state."""
+    from pydrake.multibody.plant import Propeller
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import (
+        ConstantVectorSource,
+        FirstOrderLowPassFilter,
+        Saturation,
+        ZeroOrderHold,
+    )
+
+    from drake_pfl.builder import AddPlant, AddPlatformActuation
+    from drake_pfl.systems.thrusters import MakeThrusters, propeller_infos
+
+    scenario = load_scenario("case_a_thrusters")
+    config, period = scenario.thrusters, 1.0 / scenario.controller.rate_hz
+
+    def held(builder, value):
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
+        hold = builder.AddSystem(ZeroOrderHold(period, len(value)))
+        builder.Connect(source.get_output_port(), hold.get_input_port())
+        return hold.get_output_port()
+
+    def build(kind):
+        builder = DiagramBuilder()
+        plant = AddPlant(builder, scenario).plant
+        if kind == "ideal actuation":
+            actuation = AddPlatformActuation(builder, plant, scenario.mechanism)
+            builder.Connect(held(builder, [1.0, 2.0, 0.1]), actuation.wrench)
+            forces = actuation.spatial_forces
+        elif kind == "thruster primitives":
+            n = config.count
+            lag = builder.AddSystem(FirstOrderLowPassFilter(config.time_constant, n))
+            limits = builder.AddSystem(Saturation(np.full(n, config.min_thrust), np.full(n, config.max_thrust)))
+            rotors = builder.AddSystem(Propeller(propeller_infos(plant, config)))
+            builder.Connect(held(builder, np.full(n, 5.0)), lag.get_input_port())
+            builder.Connect(lag.get_output_port(), limits.get_input_port())
+            builder.Connect(limits.get_output_port(), rotors.get_command_input_port())
+            builder.Connect(plant.get_body_poses_output_port(), rotors.get_body_poses_input_port())
+            forces = rotors.get_spatial_forces_output_port()
+        else:
+            thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, period=period))
+            builder.Connect(held(builder, [1.0, 2.0, 0.1]), thrusters.GetInputPort("wrench"))
+            builder.Connect(plant.get_state_output_port(), thrusters.GetInputPort("state"))
+            builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
+            forces = thrusters.GetOutputPort("spatial_forces")
+        builder.Connect(forces, plant.get_applied_spatial_force_input_port())
+        simulator = Simulator(builder.Build())
+        settings = copy.copy(scenario.simulator)
+        settings.max_step_size = period * (1 + 1e-9)  # as simulate() sets it
+        ApplySimulatorConfig(settings, simulator)
+        plant.SetPositionsAndVelocities(
+            plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
+            np.concatenate((scenario.q0(), scenario.v0())),
+        )
+        return simulator
+
+    kinds = ("ideal actuation", "thruster primitives", "thruster block")
+    best = dict.fromkeys(kinds, np.inf)
+    for _ in range(repeats):
+        for kind in kinds:
+            simulator = build(kind)
+            simulator.Initialize()
+            cpu = time.process_time()
+            simulator.AdvanceTo(duration)
+            best[kind] = min(best[kind], time.process_time() - cpu)
+    return best
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per loop run")
@@ -140,6 +216,17 @@ def main(argv=None) -> None:
             f"({lag_cpu / ideal_cpu:.2f} x ideal: the lag's four states cost "
             f"{1e6 * (thrusters_cpu - lag_cpu) / (per_s * 1000):.0f} us per 1 ms sample)"
         )
+        floor = primitive_floor(args.duration / 2, args.repeats)
+        ideal_floor = floor["ideal actuation"]
+        print(
+            f"\nno controller, {args.duration / 2:g} s, a constant command held at 1 kHz (CPU, best of {args.repeats}):"
+        )
+        for kind, cpu in floor.items():
+            extra = 1e6 * (cpu - ideal_floor) / (args.duration / 2 * 1000)
+            print(
+                f"  {kind:22s} {cpu:6.2f} s  {cpu / ideal_floor:5.2f} x the ideal actuation "
+                f"({extra:+.1f} us per sample)"
+            )
     print("\nper call [us], best of 5 rounds:")
     for label, us in allocation_figures(args.calls):
         print(f"  {label:<60s} {us:8.1f}")

@@ -815,7 +815,9 @@ def electrical_energy(config: ThrustersConfig, t, thrust) -> float:
     return float(np.trapezoid(power.sum(axis=1), t))
 
 
-def _propeller_infos(plant, config: ThrustersConfig):
+def propeller_infos(plant, config: ThrustersConfig) -> list[PropellerInfo]:
+    """One Drake `PropellerInfo` per thruster: on the platform body at p_i, z along d_i, the
+    moment ratio its spin direction times the drag-torque ratio."""
     platform = plant.GetBodyByName(PLATFORM_BODY)
     infos = []
     for d, p, spin in zip(thrust_axes_P(config), thruster_positions_P(config), config.spin_directions):
@@ -859,7 +861,7 @@ def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | 
     )
     builder.Connect(command, limits.get_input_port())
     thrust = limits.get_output_port()
-    propellers = builder.AddNamedSystem("propellers", Propeller(_propeller_infos(plant, config)))
+    propellers = builder.AddNamedSystem("propellers", Propeller(propeller_infos(plant, config)))
     builder.Connect(thrust, propellers.get_command_input_port())
     builder.ExportInput(propellers.get_body_poses_input_port(), "body_poses")
     builder.ExportOutput(propellers.get_spatial_forces_output_port(), "spatial_forces")

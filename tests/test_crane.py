@@ -928,7 +928,11 @@ def test_comparison_study_gives_one_row_per_scenario_with_finite_kpis(tmp_path):
         path.write_text(f"crane: {{}}\ntrolley_move: {{goal: [0.5, 0.0]}}\nactuation: {actuation}\nduration: 2.5\n")
         names.append(str(path))
     rows = crane_study(tmp_path / "out", names, progress=lambda _: None)
-    assert [r["scenario"] for r in rows] == ["short_passive", "short_thrusters"]
+    # One row per scenario run, then the row of the crane loop's poles (crane_pfl_c_feed_forward).
+    assert [r["scenario"] for r in rows] == ["short_passive", "short_thrusters", "crane_pfl_c_feed_forward"]
+    assert (tmp_path / "out" / "crane_poles.json").is_file()
+    poles, rows = rows[-1], rows[:-1]
+    assert poles["section"] == "crane" and "poles" in poles["ours"]
     for r in rows:
         assert r["section"] == "crane" and r["match"] is None and r["paper"] == "no paper number (beyond the paper)"
         assert np.isfinite(r["ours_value"]) and r["ours_value"] > 0.01  # 1 s after the stop it still swings

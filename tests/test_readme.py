@@ -59,7 +59,10 @@ def _run(argv, tmp_path, monkeypatch):
         argv[argv.index("--duration") + 1] = "0.2"
     if argv[0] == "campaign":
         argv[1] = str(REPO / argv[1])
-        argv[argv.index("--runs") + 1] = "2"
+        if "--runs" in argv:
+            argv[argv.index("--runs") + 1] = "2"
+        else:
+            argv += ["--runs", "2"]
     return main(argv + QUICK.get(argv[0], []))
 
 
@@ -71,4 +74,15 @@ def test_quick_commands_run(argv, tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("argv", [c for c in COMMANDS if c[0] in SLOW], ids=lambda a: " ".join(a))
 def test_long_commands_run(argv, tmp_path, monkeypatch):
-    assert _run(argv, tmp_path, monkeypatch) == 0
+    if "--scheduler" not in argv:
+        assert _run(argv, tmp_path, monkeypatch) == 0
+        return
+    # The README's Dask example: its scheduler and workers on loopback, as the README starts them
+    # (a port of the system's choosing instead of 8786, which may be taken).
+    distributed = pytest.importorskip("dask.distributed")
+    argv = list(argv)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        argv[argv.index("--scheduler") + 1] = cluster.scheduler_address
+        assert _run(argv, tmp_path, monkeypatch) == 0

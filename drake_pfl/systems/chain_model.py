@@ -65,6 +65,13 @@ def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover (inlined by numba)
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+def _rotate(A, row, start, out):  # pragma: no cover (compiled)
+    """out = A B (3 x 3), B the rotation held row-major in row[start : start + 9]."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * row[start + j] + A[i, 1] * row[start + 3 + j] + A[i, 2] * row[start + 6 + j]
+
+
 def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau):  # pragma: no cover (compiled)
     """The chain's kinematics and dynamics terms at x = (q, v), written into zeroed arrays: per
     link R_WB (R), w_WB (w), and at vdot = 0 alpha_WB (al) and a_WBo (ac), the Jacobians J_w (Jw)
@@ -85,13 +92,8 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
         R[0, i, i] = 1.0
     for k in range(1, n):
         par, kind = int(chain[k, _PARENT]), int(chain[k, _KIND])
+        _rotate(R[par], chain[k], _X_PF, R_WF)  # R_WF = R_WP R_PF
         for i in range(3):
-            for j in range(3):
-                R_WF[i, j] = (
-                    R[par, i, 0] * chain[k, _X_PF + j]
-                    + R[par, i, 1] * chain[k, _X_PF + 3 + j]
-                    + R[par, i, 2] * chain[k, _X_PF + 6 + j]
-                )
             p_WF[i] = p[par, i] + (
                 R[par, i, 0] * chain[k, _X_PF + 9]
                 + R[par, i, 1] * chain[k, _X_PF + 10]
@@ -150,13 +152,8 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
             j0, j1, j2 = _cross(wx, wy, wz, h0, h1, h2)
             k0, k1, k2 = _cross(wx, wy, wz, a0 * qd, a1 * qd, a2 * qd)
             ao0, ao1, ao2 = af0 + i0 + j0 + 2.0 * k0, af1 + i1 + j1 + 2.0 * k1, af2 + i2 + j2 + 2.0 * k2
+        _rotate(R_WM, chain[k], _X_MB, R[k])  # R_WB = R_WM R_MB
         for i in range(3):
-            for j in range(3):
-                R[k, i, j] = (
-                    R_WM[i, 0] * chain[k, _X_MB + j]
-                    + R_WM[i, 1] * chain[k, _X_MB + 3 + j]
-                    + R_WM[i, 2] * chain[k, _X_MB + 6 + j]
-                )
             p[k, i] = o[k, i] + (
                 R_WM[i, 0] * chain[k, _X_MB + 9] + R_WM[i, 1] * chain[k, _X_MB + 10] + R_WM[i, 2] * chain[k, _X_MB + 11]
             )
@@ -297,13 +294,7 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
     R_WS = np.empty((3, 3))
     for r in range(sensors.shape[0]):
         k, kind = int(sensors[r, _S_LINK]), int(sensors[r, _S_KIND])
-        for i in range(3):
-            for j in range(3):
-                R_WS[i, j] = (
-                    R[k, i, 0] * sensors[r, _S_R + j]
-                    + R[k, i, 1] * sensors[r, _S_R + 3 + j]
-                    + R[k, i, 2] * sensors[r, _S_R + 6 + j]
-                )
+        _rotate(R[k], sensors[r], _S_R, R_WS)  # R_WS = R_WB R_BS
         if kind == _GYROSCOPE:
             m0, m1, m2 = w[k, 0], w[k, 1], w[k, 2]
         elif kind == _MAGNETOMETER:
@@ -556,7 +547,7 @@ def compiled_chain_terms():
         _warm_up_terms,
         what="the compiled chain model",
         fallback="Drake's plant",
-        helpers=(_cross,),
+        helpers=(_cross, _rotate),
     )
 
 
@@ -573,7 +564,7 @@ def compiled_model_kernel():
         _warm_up_model,
         what="StateEstimator: the compiled chain model",
         fallback="the model diagram",
-        helpers=(_cross,),
+        helpers=(_cross, _rotate),
         linked={"_chain_terms": terms},
     )
 

@@ -141,8 +141,8 @@ class StateEstimator(LeafSystem):
 
     Its state is private; read and set it with the methods below."""
 
-    # Random states and wrenches at which a chain model is checked against the model diagram at
-    # construction, and the largest difference allowed, relative to 1 + |the diagram's value|.
+    # Random states and wrenches at which a chain model is checked against the model diagram when
+    # it is taken up, and the largest difference allowed, relative to 1 + |the diagram's value|.
     CHAIN_VERIFY_STATES = 5
     CHAIN_VERIFY_TOLERANCE = 1e-9
 
@@ -157,8 +157,8 @@ class StateEstimator(LeafSystem):
         chain_model: ChainModel | None = None,
     ):
         """`chain_model`: the same model as one compiled function (drake_pfl/systems/chain_model.py),
-        for f and h on the float path once the compiled kernels are taken up; it is checked
-        against `model` here and left out (with a warning) if they differ."""
+        for f, h and the Jacobians on the float path once the compiled kernels are taken up; it is
+        checked against `model` then and left out (with a warning) if they differ."""
         super().__init__()
         self._model = model
         self._model_context = model.CreateDefaultContext()
@@ -321,8 +321,8 @@ class StateEstimator(LeafSystem):
             self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
             worst = max(worst, farther(chain.f(x, u), self._f(x)), farther(chain.h(x, u), self._h(x)))
             if i == 0:
-                # The basis, each block relative to its row's largest entry of that block in row 0
-                # (a block may be zero: the torque's part of an IMU reading at the yaw axis).
+                # The basis, each block relative to 1 + its largest entry over the rows (a row's
+                # block may be zero: the torque's part of an IMU reading on the yaw axis).
                 ours, theirs = chain.jacobian_basis(x, self._nu, self._T), self._jacobian_basis(x)
                 if ours.shape != theirs.shape:
                     worst = math.inf

@@ -1,6 +1,6 @@
 """Speed of the thruster actuation: the closed loop against the ideal one, and the allocation.
 
-    python benchmarks/thrusters.py [--duration 10] [--repeats 2] [--calls 2000] [--no-loop]
+    python benchmarks/thrusters.py [--duration 10] [--repeats 5] [--calls 2000] [--no-loop]
 
 Printed in one run, with the machine (CPU model, cores) and its load average before and after:
 
@@ -8,10 +8,13 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               ideal actuation (diagrams/case_a.yaml) and with the four thrusters
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
-              shared machine the CPU time of the process is the steadier figure). The same
+              shared machine the CPU time of the process is the steadier figure), and the
+              median and range of each round's ratio (the two runs back to back). The same
               thruster loop without the motor lag (time_constant 0): what its states cost.
-              Then the floor, without a controller (half the duration): the ideal actuation, the
-              thrusters' C++ primitives alone and the whole thruster block (with the allocation).
+              In the loop the controller's update allocates (its mixer, `PflController(...,
+              thrusters=)`). Then the floor, without a controller (half the duration): the
+              ideal actuation, the thrusters' C++ primitives alone, the thruster block as the
+              loop uses it (fed held commands) and the block with its own allocation system.
               (`simulate` logs the thrust and the command only; `u_realized` is computed from
               them after the run, `realized_wrench`.)
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
@@ -96,8 +99,9 @@ def allocation_figures(calls: int) -> list[tuple[str, float]]:
     return rows
 
 
-def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]]:
-    """(wall, CPU) seconds, best of `repeats`, per configuration."""
+def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, float]], list[float]]:
+    """(wall, CPU) seconds, best of `repeats`, per configuration; and each round's CPU ratio
+    thrusters / ideal (the two run back to back, so a slow spell of the machine hits both)."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
     no_lag = copy.deepcopy(scenarios["case_a_thrusters"])
     no_lag.thrusters.time_constant = 0.0  # what the motor lag's four states cost
@@ -107,7 +111,9 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
     PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
     ThrustAllocation("suspended_platform", four_thrusters()).use_compiled_kernel()
     best = {name: (np.inf, np.inf) for name in scenarios}
+    ratios = []
     for _ in range(repeats):
+        round_cpu = {}
         for name, scenario in scenarios.items():
             start, cpu = time.perf_counter(), time.process_time()
             result = simulate(scenario=scenario, t_final=duration)
@@ -115,15 +121,20 @@ def loop_figures(duration: float, repeats: int) -> dict[str, tuple[float, float]
             if result.outcome != "completed":
                 raise RuntimeError(f"{name}: {result.outcome} ({result.reason})")
             best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
-    return best
+            round_cpu[name] = cpu
+        ratios.append(round_cpu["case_a_thrusters"] / round_cpu["case_a"])
+    return best, ratios
 
 
 def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
     """CPU seconds (best of `repeats`) of the plant with its actuation fed a constant command
     through a C++ ZeroOrderHold at 1 kHz, no controller: the ideal actuation (a Propeller of
     u's components), the thrusters' C++ primitives alone (hold, motor lag, limits, the four
-    rotors' Propeller) and the whole thruster block (MakeThrusters: with the allocation, fed the
-    plant's state). Case A's integrator and initial state."""
+    rotors' Propeller), the thruster block as the closed loop uses it (MakeThrusters with
+    command_input: the held commands come from the controller's mixer, here a constant; with
+    the u_realized system, unevaluated) and the block with its own allocation system
+    (MakeThrusters with period: the allocation fed the plant's state, then a ZeroOrderHold).
+    Case A's integrator and initial state."""
     from pydrake.multibody.plant import Propeller
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -163,6 +174,12 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
             builder.Connect(limits.get_output_port(), rotors.get_command_input_port())
             builder.Connect(plant.get_body_poses_output_port(), rotors.get_body_poses_input_port())
             forces = rotors.get_spatial_forces_output_port()
+        elif kind == "thruster block (mixer's)":
+            thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, command_input=True))
+            builder.Connect(held(builder, np.full(config.count, 5.0)), thrusters.GetInputPort("thrust_command"))
+            builder.Connect(plant.get_state_output_port(), thrusters.GetInputPort("state"))
+            builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
+            forces = thrusters.GetOutputPort("spatial_forces")
         else:
             thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, period=period))
             builder.Connect(held(builder, [1.0, 2.0, 0.1]), thrusters.GetInputPort("wrench"))
@@ -180,7 +197,7 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
         )
         return simulator
 
-    kinds = ("ideal actuation", "thruster primitives", "thruster block")
+    kinds = ("ideal actuation", "thruster primitives", "thruster block (mixer's)", "block + own allocation")
     best = dict.fromkeys(kinds, np.inf)
     for _ in range(repeats):
         for kind in kinds:
@@ -195,14 +212,14 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per loop run")
-    parser.add_argument("--repeats", type=int, default=2, help="rounds of the loop runs (best kept)")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of the loop runs (best kept)")
     parser.add_argument("--calls", type=int, default=2000, help="calls per round of the per-call figures")
     parser.add_argument("--no-loop", action="store_true", help="only the per-call figures")
     args = parser.parse_args(argv)
     print(f"machine: {machine()}")
     print(f"load average before: {load_average()}")
     if not args.no_loop:
-        best = loop_figures(args.duration, args.repeats)
+        best, ratios = loop_figures(args.duration, args.repeats)
         (ideal, ideal_cpu), (thrusters, thrusters_cpu) = best["case_a"], best["case_a_thrusters"]
         per_s = args.duration
         print(f"\nloop, simulate(), {args.duration:g} s simulated, best of {args.repeats} (wall | CPU of the process):")
@@ -210,6 +227,10 @@ def main(argv=None) -> None:
         thr = f"{thrusters:7.2f} s | {thrusters_cpu:6.2f} s  ({thrusters / per_s:.3f} s wall per s)"
         print(f"  case_a_thrusters           {thr}")
         print(f"  ratio thrusters / ideal    {thrusters / ideal:7.2f}   | {thrusters_cpu / ideal_cpu:6.2f}")
+        print(
+            f"  ratio per round (CPU, the two back to back): median {np.median(ratios):.2f}, "
+            f"range {min(ratios):.2f}-{max(ratios):.2f} over {len(ratios)} rounds"
+        )
         lag_wall, lag_cpu = best["case_a_thrusters, no motor lag"]
         print(
             f"  case_a_thrusters, no motor lag {lag_wall:7.2f} s | {lag_cpu:6.2f} s  "
@@ -224,7 +245,7 @@ def main(argv=None) -> None:
         for kind, cpu in floor.items():
             extra = 1e6 * (cpu - ideal_floor) / (args.duration / 2 * 1000)
             print(
-                f"  {kind:22s} {cpu:6.2f} s  {cpu / ideal_floor:5.2f} x the ideal actuation "
+                f"  {kind:26s} {cpu:6.2f} s  {cpu / ideal_floor:5.2f} x the ideal actuation "
                 f"({extra:+.1f} us per sample)"
             )
     print("\nper call [us], best of 5 rounds:")

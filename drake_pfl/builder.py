@@ -4,16 +4,21 @@ Everything that simulates, analyses or shows the platform builds its diagram her
 `Add...` blocks below; each block adds one part of the diagram and returns a small typed bundle of
 its ports. The sampled closed loop:
 
-    reference ─► pfl_controller ─► hold (1 kHz) ─► platform_actuation ─┐
-                      ▲                                               ├─► plant ─► state
-                      └── state (true, or the estimator's) ◄──────────┘
+    reference ─► pfl_controller (u held at 1 kHz) ─► platform_actuation ─┐
+                      ▲                                                 ├─► plant ─► state
+                      └── state (true, or the estimator's) ◄────────────┘
     wind ─► aerodynamic_drag (on the plant's state) ─► plant's applied generalized forces
     plant ─► imus ─► state_estimator (feedback: estimated | observed)
 
+With the thrusters (actuation: thrusters) the sampled controller's update also allocates u to
+the thrusters (the flight controller's mixer) and holds their commands:
+    pfl_controller ─► thrust_command ─► thrusters (motor lag, limits, one Propeller each) ─► plant
+
 Exported ports (by name; what a caller may use):
 - outputs `state` (the true plant's (q, v)), `wrench` (u as commanded to the actuation: held in
-  the sampled loop, so at t_k a logger still sees sample k-1's wrench, except where
-  `wrench_output_is_held` says it is not; `simulate` realigns),
+  the sampled loop, so at t_k a logger still sees sample k-1's wrench; `simulate` realigns),
+  with thrusters `thrust` and `thrust_command` (the sampled loop's: held like `wrench`; the
+  continuous loop's also `u_realized`),
   `reference` (q_ref, v_ref; closed loops), `wind_velocity_W` (when the scenario has wind or the
   diagram is interactive), and with an estimator `estimated_state` (x̂_k|k, what the controller
   acts on), `estimate`, `estimator_covariance`, `skipped_samples` (the stored values of the last
@@ -84,12 +89,13 @@ class PlantBlock:
 
 @dataclasses.dataclass(frozen=True)
 class ActuationBlock:
-    wrench: InputPort  # u in the yaw-free cable frame C
+    wrench: InputPort | None  # u in the yaw-free cable frame C (None: the thrusters fed by a mixer)
     spatial_forces: OutputPort
-    # Thrusters only: the state whose yaw the platform's allocation reads, and the outputs to
-    # export (THRUSTER_OUTPUTS).
+    # Thrusters only: the state whose yaw the platform's allocation reads, the outputs to
+    # export (THRUSTER_OUTPUTS), and with a mixer the held thrust commands' input.
     state: InputPort | None = None
     outputs: dict = dataclasses.field(default_factory=dict)
+    thrust_command: InputPort | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +111,7 @@ class ControllerBlock:
     state: InputPort
     reference: InputPort
     wrench: OutputPort
+    thrust_command: OutputPort | None = None  # with the thrusters' mixer (AddPflController thrusters=)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,28 +153,32 @@ def AddPlatformActuation(builder: DiagramBuilder, plant: MultibodyPlant, mechani
 
 
 def AddThrusterActuation(
-    builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, period: float | None = None
+    builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, mixer: bool = False
 ) -> ActuationBlock:
     """The platform's thrusters (docs/thrusters.md): allocation of u at the yaw of `state`, motor
-    lag, thrust limits, one Drake Propeller per rotor; with `period`, the allocation is sampled
-    at that period (the flight controller's rate)."""
-    thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, scenario.thrusters, period=period))
+    lag, thrust limits, one Drake Propeller per rotor. With `mixer`, the allocation is the
+    sampled controller's (AddPflController mixer=): the block takes the held commands at its
+    `thrust_command` input, has only C++ systems, and no `wrench` or `state` input and no
+    `thrust_command` or `u_realized` output (`thrusters.realized_wrench` of the logs)."""
+    thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, scenario.thrusters, command_input=mixer))
     builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
-    outputs = {name: thrusters.GetOutputPort(name) for name in THRUSTER_OUTPUTS}
+    outputs = {name: thrusters.GetOutputPort(name) for name in THRUSTER_OUTPUTS if thrusters.HasOutputPort(name)}
     return ActuationBlock(
-        thrusters.GetInputPort("wrench"),
+        None if mixer else thrusters.GetInputPort("wrench"),
         thrusters.GetOutputPort("spatial_forces"),
-        thrusters.GetInputPort("state"),
+        None if mixer else thrusters.GetInputPort("state"),
         outputs,
+        thrusters.GetInputPort("thrust_command") if mixer else None,
     )
 
 
 def AddActuation(
-    builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, period: float | None = None
+    builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, mixer: bool = False
 ) -> ActuationBlock | None:
-    """The scenario's actuation: ideal (u exactly), its thrusters, or nothing (actuation: none)."""
+    """The scenario's actuation: ideal (u exactly), its thrusters (with `mixer`: fed by the
+    sampled controller's mixer), or nothing (actuation: none)."""
     if scenario.actuation == "thrusters":
-        return AddThrusterActuation(builder, plant, scenario, period=period)
+        return AddThrusterActuation(builder, plant, scenario, mixer=mixer)
     if scenario.actuation == "none":
         return None
     return AddPlatformActuation(builder, plant, scenario.mechanism)
@@ -318,41 +329,33 @@ def AddReference(builder: DiagramBuilder, scenario: Scenario, crane: CranePorts 
 
 
 def AddPflController(
-    builder: DiagramBuilder, scenario: Scenario, *, mode: str | None = None, name: str = CONTROLLER, hold: bool = False
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    *,
+    mode: str | None = None,
+    name: str = CONTROLLER,
+    hold: bool = False,
+    mixer: bool = False,
 ) -> ControllerBlock:
     """The PFL law of the scenario (or of `mode`) on the controller's nominal model; with `hold`,
     the wrench is held by the controller itself at controller.rate_hz (its discrete state),
-    otherwise it is a direct function of the inputs."""
+    otherwise it is a direct function of the inputs. With `mixer` (and `hold`), its update also
+    allocates u to the scenario's thrusters and holds the commands (`thrust_command`)."""
+    if mixer and not hold:
+        raise ValueError("AddPflController: the mixer runs in the controller's sample; it needs hold=True")
     params = scenario.controller if mode is None else dataclasses.replace(scenario.controller, mode=mode)
     period = 1.0 / scenario.controller.rate_hz if hold else None
-    controller = builder.AddNamedSystem(name, PflController(scenario.model, params, period=period))
+    controller = builder.AddNamedSystem(
+        name,
+        PflController(scenario.model, params, period=period, thrusters=scenario.thrusters if mixer else None),
+    )
     return ControllerBlock(
         controller,
         controller.get_state_input_port(),
         controller.get_reference_input_port(),
         controller.get_wrench_output_port(),
+        controller.get_thrust_command_output_port(),
     )
-
-
-def wrench_output_is_held(scenario: Scenario) -> bool:
-    """Whether the sampled loop's exported `wrench` is held (at t_k it still shows sample k-1's
-    wrench, until the updates of t_k). It is, except with the thrusters on true state: they sample
-    the controller's wrench at t_k themselves and nothing else reads it, so `wrench` is then the
-    controller's wrench of the current sample (no extra hold, one event less per sample; it reads
-    only the true state and the reference, which no update of t_k changes, so a logger's reading
-    at t_k is the wrench the thrusters sample in the updates of t_k). With an
-    estimator the hold stays: the EKF's update at t_k needs the wrench held over the last period,
-    u_{k-1}. `simulate.collect` realigns a held log by one sample."""
-    return not (scenario.actuation == "thrusters" and scenario.feedback == "true_state")
-
-
-def AddWrenchHold(builder: DiagramBuilder, scenario: Scenario, wrench: OutputPort) -> OutputPort:
-    """The controller's sample-and-hold at controller.rate_hz (a C++ ZeroOrderHold)."""
-    zoh = builder.AddNamedSystem(
-        "wrench_zoh", ZeroOrderHold(1.0 / scenario.controller.rate_hz, scenario.mechanism.num_outputs)
-    )
-    builder.Connect(wrench, zoh.get_input_port())
-    return zoh.get_output_port()
 
 
 def AddImus(builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, with_noise: bool = True) -> ImuBlock:
@@ -472,8 +475,9 @@ def MakeSuspendedPlatformDiagram(
     builder = DiagramBuilder()
     plant_block = AddPlant(builder, scenario, with_scene_graph=meshcat is not None)
     plant, mechanism = plant_block.plant, scenario.mechanism
-    period = 1.0 / scenario.controller.rate_hz
-    actuation = AddActuation(builder, plant, scenario, period=period if loop == "sampled" else None)
+    # With thrusters, the sampled controller allocates and holds their commands (its mixer).
+    mixer = loop == "sampled" and scenario.actuation == "thrusters"
+    actuation = AddActuation(builder, plant, scenario, mixer=mixer)
     forces = []
     if actuation is not None:
         for name, port in actuation.outputs.items():
@@ -512,12 +516,15 @@ def MakeSuspendedPlatformDiagram(
         return _build(builder, f"{scenario.model}_open_loop")
 
     modes = CONTROLLER_MODES if interactive else (scenario.controller.mode,)
-    # The sampled loop's hold: the controller's own (no extra system or event), except with the
-    # thrusters, which sample the controller's unheld wrench at the same instant themselves.
-    own_hold = loop == "sampled" and (actuation is None or actuation.state is None)
+    # The sampled loop's hold: the controller's own (no extra system or event).
     controllers = [
         AddPflController(
-            builder, scenario, mode=mode, name=CONTROLLER if not interactive else f"{CONTROLLER}_{mode}", hold=own_hold
+            builder,
+            scenario,
+            mode=mode,
+            name=CONTROLLER if not interactive else f"{CONTROLLER}_{mode}",
+            hold=loop == "sampled",
+            mixer=mixer,
         )
         for mode in modes
     ]
@@ -532,17 +539,21 @@ def MakeSuspendedPlatformDiagram(
             builder.Connect(block.wrench, switch.DeclareInputPort(mode))
         builder.ExportInput(switch.get_port_selector_input_port(), "controller_select")
         wrench = switch.get_output_port()
+        if mixer:  # the selected controller's thrust commands, by the same selector
+            thrust_switch = builder.AddNamedSystem(f"{CONTROLLER_SWITCH}_thrust", PortSwitch(scenario.thrusters.count))
+            for mode, block in zip(modes, controllers):
+                builder.Connect(block.thrust_command, thrust_switch.DeclareInputPort(mode))
+            builder.ConnectInput("controller_select", thrust_switch.get_port_selector_input_port())
+            thrust_command = thrust_switch.get_output_port()
     else:
         wrench = controllers[0].wrench
+        thrust_command = controllers[0].thrust_command
     for block in controllers:
         builder.Connect(reference, block.reference)
-    if actuation is not None and actuation.state is not None:
-        # The thrusters sample the controller's wrench themselves (`period`); with an estimator
-        # the held wrench below is what it and the logs see.
-        builder.Connect(wrench, actuation.wrench)
-    if loop == "sampled" and not own_hold and wrench_output_is_held(scenario):
-        wrench = AddWrenchHold(builder, scenario, wrench)
-    if actuation is not None and actuation.state is None:
+    if mixer:
+        builder.Connect(thrust_command, actuation.thrust_command)
+        builder.ExportOutput(thrust_command, "thrust_command")
+    elif actuation is not None:
         builder.Connect(wrench, actuation.wrench)
     builder.ExportOutput(wrench, "wrench")
     builder.ExportOutput(reference, "reference")

@@ -85,3 +85,24 @@ def test_wind_sliders_blow_the_platform_downwind(meshcat, diagrams_dir):
     # Blown towards +y: a positive swing q1 (about the world x) of cable 1, held small by
     # the controller, and a commanded force against it.
     assert s.state()[0] > 1e-4
+
+
+def test_with_thrusters_the_selected_controllers_mixer_drives_them(meshcat, diagrams_dir):
+    """Each controller of the session allocates its own wrench (its mixer); the thrusters get
+    the selected one's held commands, and the switch changes which."""
+    s = session(meshcat, diagrams_dir, "case_a_thrusters")
+    advance(s, 0.1)
+    for _ in range(2):
+        s.toggle_controller()
+        s.set_inputs()
+        advance(s, 0.05)
+        station_command = s.diagram.GetOutputPort("thrust_command").Eval(s.context)
+        commands = {
+            mode: s.diagram.GetSubsystemByName(f"pfl_controller_{mode}")
+            .get_thrust_command_output_port()
+            .Eval(s.diagram.GetSubsystemContext(s.diagram.GetSubsystemByName(f"pfl_controller_{mode}"), s.context))
+            for mode in ("pfl_s", "pfl_c")
+        }
+        other = "pfl_c" if s.mode == "pfl_s" else "pfl_s"
+        np.testing.assert_array_equal(station_command, commands[s.mode])
+        assert np.abs(commands[other] - commands[s.mode]).max() > 1e-6

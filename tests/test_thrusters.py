@@ -546,18 +546,125 @@ def test_closed_loop_with_ideal_thrusters_equals_the_ideal_loop():
     np.testing.assert_allclose(x, x_ideal, atol=1e-6)
 
 
+def _sampled_thruster_loop(config, *, mixer: bool, t_final: float):
+    """case A on `config`, the controller at 1 kHz: its own mixer and hold feeding
+    MakeThrusters(command_input=True), or unheld feeding MakeThrusters(period=) (the block's
+    own allocation system and ZeroOrderHold). Returns the states and the held thrust commands
+    at the samples, and the loop's two allocations (for their compiled-kernel state)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    period = 1e-3
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", MultibodyPlant(time_step=0.0))
+    add_mechanism(plant, MECHANISM)
+    plant.Finalize()
+    controller = builder.AddNamedSystem(
+        "pfl_controller",
+        PflController(
+            MECHANISM.name, PflControllerParams(), period=period if mixer else None, thrusters=config if mixer else None
+        ),
+    )
+    reference = builder.AddSystem(ConstantVectorSource(np.zeros(10)))
+    builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
+    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+    block = builder.AddSystem(
+        MakeThrusters(plant, MECHANISM, config, command_input=mixer, period=None if mixer else period)
+    )
+    builder.Connect(plant.get_body_poses_output_port(), block.GetInputPort("body_poses"))
+    if mixer:
+        command = controller.get_thrust_command_output_port()
+        builder.Connect(command, block.GetInputPort("thrust_command"))
+        allocation = controller.get_thrust_allocation()
+    else:
+        builder.Connect(controller.get_wrench_output_port(), block.GetInputPort("wrench"))
+        builder.Connect(plant.get_state_output_port(), block.GetInputPort("state"))
+        command = block.GetOutputPort("thrust_command")
+        allocation = block.GetSubsystemByName("thrust_allocation")
+    builder.Connect(block.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    state_log = LogVectorOutput(plant.get_state_output_port(), builder, publish_period=period)
+    command_log = LogVectorOutput(command, builder, publish_period=period)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), CASE_A)
+    simulator = Simulator(diagram, context)
+    simulator.get_mutable_integrator().set_maximum_step_size(period * (1 + 1e-9))
+    simulator.AdvanceTo(t_final)
+    return state_log.FindLog(context).data().T, command_log.FindLog(context).data().T, allocation
+
+
+def test_the_controllers_mixer_gives_the_loop_of_the_blocks_own_allocation_and_hold():
+    """The sampled loop's allocation in the controller's update (`PflController(thrusters=)`,
+    what the builder uses) against the thrusters block's own allocation system behind a
+    ZeroOrderHold: the same trajectory and the same held commands to the bit, through the
+    allocation kernel's take-up (COMPILE_AFTER_CALLS samples) and with the limits binding."""
+    from drake_pfl.systems.thrusters import COMPILE_AFTER_CALLS
+
+    config = four_thrusters()
+    t_final = (COMPILE_AFTER_CALLS + 300) * 1e-3
+    x_mixer, f_mixer, mixer = _sampled_thruster_loop(config, mixer=True, t_final=t_final)
+    x_block, f_block, block = _sampled_thruster_loop(config, mixer=False, t_final=t_final)
+    assert mixer.evaluates_compiled() == block.evaluates_compiled()
+    assert x_mixer.shape == x_block.shape and len(x_mixer) > COMPILE_AFTER_CALLS
+    np.testing.assert_array_equal(x_mixer, x_block)
+    np.testing.assert_array_equal(f_mixer, f_block)
+    assert np.isclose(f_mixer, config.max_thrust).any()  # the infeasible branch ran
+    assert np.abs(x_mixer[-1, :5] - CASE_A).max() > 0.05  # the loop moved
+
+
+def test_the_mixer_needs_a_period_and_the_command_input_no_hold():
+    with pytest.raises(ValueError, match="thrusters .*need a period"):
+        PflController(MECHANISM.name, PflControllerParams(), thrusters=four_thrusters())
+    with pytest.raises(ValueError, match="command_input .*give no period"):
+        MakeThrusters(_finalized_plant(), MECHANISM, four_thrusters(), command_input=True, period=1e-3)
+    controller = PflController(MECHANISM.name, PflControllerParams(), period=1e-3)
+    assert controller.get_thrust_command_output_port() is None and controller.get_thrust_allocation() is None
+
+
+def test_a_controller_with_the_mixer_converts_to_autodiff_with_it():
+    config = four_thrusters()
+    controller = PflController(MECHANISM.name, PflControllerParams(), period=1e-3, thrusters=config)
+    ad = controller.ToAutoDiffXd()
+    assert ad.get_thrust_command_output_port().size() == config.count
+    context = ad.CreateDefaultContext()
+    assert context.num_discrete_state_groups() == 2
+
+
+def test_the_command_input_block_has_only_cpp_systems_and_its_ports():
+    block = MakeThrusters(_finalized_plant(), MECHANISM, four_thrusters(), command_input=True)
+    inputs = {block.get_input_port(i).get_name() for i in range(block.num_input_ports())}
+    outputs = {block.get_output_port(i).get_name() for i in range(block.num_output_ports())}
+    assert inputs == {"thrust_command", "body_poses"}
+    assert outputs == {"spatial_forces", "thrust"}
+    names = {system.get_name() for system in block.GetSystems()}
+    assert names == {"motor_lag", "thrust_limits", "propellers"}
+
+
+def test_the_sampled_station_feeds_the_thrusters_from_the_controllers_mixer():
+    from drake_pfl.builder import CONTROLLER, MakeSuspendedPlatformDiagram
+    from drake_pfl.scenario import load_scenario
+
+    scenario = load_scenario("case_a_thrusters")
+    station = MakeSuspendedPlatformDiagram(scenario)
+    controller = station.GetSubsystemByName(CONTROLLER)
+    assert controller.get_thrust_allocation() is not None
+    thrusters_block = station.GetSubsystemByName(thrusters.THRUSTERS)
+    assert not thrusters_block.HasInputPort("wrench")
+    # The continuous loop (Linearize) keeps the block's own allocation.
+    continuous = MakeSuspendedPlatformDiagram(scenario, loop="continuous")
+    assert continuous.GetSubsystemByName(thrusters.THRUSTERS).HasInputPort("wrench")
+    assert continuous.GetSubsystemByName(CONTROLLER).get_thrust_allocation() is None
+
+
 @pytest.mark.parametrize("feedback", ["true_state", "estimated"])
 def test_logged_wrench_and_thrust_command_are_those_of_the_sample(feedback):
-    """u[k] is the controller's wrench of sample k and thrust_command[k] its allocation at x[k],
-    whether `wrench` is held (with an estimator) or not (true state: the thrusters sample the
-    controller themselves, `builder.wrench_output_is_held`); the last sample included."""
-    from drake_pfl.builder import wrench_output_is_held
+    """u[k] is the controller's wrench of sample k and thrust_command[k] its allocation at x[k]
+    (both held by the controller and its mixer, logged a sample late and realigned), on true and
+    on estimated state; the last sample included."""
     from drake_pfl.scenario import load_scenario
     from drake_pfl.studies.simulate import simulate
 
     s = load_scenario("case_a_thrusters")
     s.feedback = feedback
-    assert wrench_output_is_held(s) == (feedback != "true_state")
     r = simulate(scenario=s, t_final=0.05)
     assert r.outcome == "completed" and len(r.t) == 51 == len(r.u) == len(r.thrusters.thrust_command)
     controller = PflController(s.model, s.controller)

@@ -17,7 +17,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState, wrench_output_is_held
+from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
 from drake_pfl.systems.pfl_controller import ControllerError
@@ -357,7 +357,7 @@ def _is_integrator_failure(text: str) -> bool:
 
 
 def collect(run: Run, outcome: Outcome) -> SimulationResult:
-    """The logged samples, realigned: where the wrench is held (`wrench_output_is_held`), its
+    """The logged samples, realigned: the wrench is held (the controller's own hold), so its
     logger sees at t_k the wrench held since t_k-1 (publish events come before the discrete update
     of the same instant), so its log is shifted by one sample and the last sample's wrench is read
     from the diagram after the final update. The estimator's stored estimate and the thrusters' held
@@ -380,7 +380,7 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
         return data
 
     state = log("state")
-    u = held("wrench") if wrench_output_is_held(scenario) else log("wrench").data().T
+    u = held("wrench")
     has_estimator = "estimate" in run.loggers
     if has_estimator:
         x_hat = held("estimate")

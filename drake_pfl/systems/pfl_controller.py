@@ -44,6 +44,13 @@ With `period`, the controller holds its wrench: u is its discrete state, updated
 `period` seconds (offset 0, initially zero) from the inputs at that instant, and the
 `wrench` output reports the held value (no direct feedthrough), exactly like a
 `ZeroOrderHold(period)` after the unheld controller, without that system's extra event.
+
+With `period` and `thrusters` (a `ThrustersConfig`), the update also runs the flight
+controller's mixer: the thrusters' allocation of that sample's u at that sample's state
+(`thrusters.ThrustAllocation.CalcThrustCommand`, the actuator's code), held as a second discrete
+state and reported by the `thrust_command` output. That is what `thrusters.MakeThrusters(...,
+period=)` computes with its own allocation system and ZeroOrderHold, in one Python update per
+sample instead of two Python callbacks (tests/test_thrusters.py holds the two loops equal).
 """
 
 import copy
@@ -62,6 +69,7 @@ from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mec
 from drake_pfl.systems import compiled
 from drake_pfl.systems.chain_model import ChainModel
 from drake_pfl.systems.crane import base_acceleration_generalized_forces
+from drake_pfl.systems.thrusters import ThrustAllocation_
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
 # Bounds on what no physical run needs (one line at load time instead of a crawling integrator).
@@ -375,7 +383,9 @@ def PflController_(T):
         Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n.
         Output port: `wrench` u (size n_u), in the yaw-free cable frame C: computed from
         the inputs (direct feedthrough) without `period`; with `period` [s], the wrench
-        held since the last sample (the system's discrete state).
+        held since the last sample (the system's discrete state). With `period` and
+        `thrusters` (a ThrustersConfig) also `thrust_command` (size thrusters.count): the
+        allocation of that held u at its sample's state, held with it (the mixer).
 
         The controller evaluates its model in one private plant context, so one instance
         serves one simulation at a time; parallel runs build their own diagrams.
@@ -386,15 +396,21 @@ def PflController_(T):
             mechanism_name: str,
             params: PflControllerParams,
             period: float | None = None,
+            thrusters=None,
             converter=None,
         ):
             LeafSystem_[T].__init__(self, converter)
+            if thrusters is not None and period is None:
+                raise ValueError("PflController: thrusters (the mixer) need a period: it runs in the sampled update")
             if params.mode not in CONTROLLER_MODES:
                 raise ValueError(f"controller.mode is {params.mode!r}; allowed values: " + ", ".join(CONTROLLER_MODES))
             if period is not None and not (math.isfinite(period) and period > 0):
                 raise ValueError(f"PflController: period must be positive and finite, got {period!r}")
             self._mechanism_name = mechanism_name
             self._period = period
+            self._thrusters = copy.deepcopy(thrusters)
+            # The flight controller's mixer: the actuator's allocation, run in this update.
+            self._allocation = None if thrusters is None else ThrustAllocation_[T](mechanism_name, thrusters)
             # A private copy: later edits of the caller's params must not reach this
             # system or its AutoDiffXd copies (which Linearize differentiates).
             self._params = params = copy.deepcopy(params)
@@ -453,11 +469,18 @@ def PflController_(T):
                 )
             else:
                 self._wrench_index = self.DeclareDiscreteState(ny)  # zeros before t = 0
+                if self._allocation is not None:
+                    self._thrust_command_index = self.DeclareDiscreteState(thrusters.count)  # zeros too
                 self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0, update=self._UpdateWrench)
                 self._wrench_port = self.DeclareStateOutputPort("wrench", self._wrench_index)
+            self._thrust_command_port = None
+            if self._allocation is not None:
+                self._thrust_command_port = self.DeclareStateOutputPort("thrust_command", self._thrust_command_index)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._mechanism_name, other._params, other._period, converter=converter)
+            Impl._construct(
+                self, other._mechanism_name, other._params, other._period, other._thrusters, converter=converter
+            )
 
         def get_state_input_port(self):
             return self._state_port
@@ -470,6 +493,15 @@ def PflController_(T):
 
         def get_base_acceleration_input_port(self):
             return self._base_acceleration_port
+
+        def get_thrust_command_output_port(self):
+            """The mixer's held thrust commands [N] (None without `thrusters`)."""
+            return self._thrust_command_port
+
+        def get_thrust_allocation(self):
+            """The mixer's `ThrustAllocation` (None without `thrusters`): not in any diagram,
+            it computes `thrust_command` in this controller's update."""
+            return self._allocation
 
         def evaluates_lean(self) -> bool:
             """True if `CalcWrench` takes the lean float path (else the expressions)."""
@@ -875,7 +907,10 @@ def PflController_(T):
         def _UpdateWrench(self, context, discrete_state):
             x = self._state_port.Eval(context)
             x_ref = self._reference_port.Eval(context)
-            discrete_state.set_value(self._wrench_index, self.CalcWrench(x, x_ref, self._base_acceleration(context)))
+            u = self.CalcWrench(x, x_ref, self._base_acceleration(context))
+            discrete_state.set_value(self._wrench_index, u)
+            if self._allocation is not None:
+                discrete_state.set_value(self._thrust_command_index, self._allocation.CalcThrustCommand(u, x))
 
     return Impl
 

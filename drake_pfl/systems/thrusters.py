@@ -9,6 +9,10 @@ thrust is horizontal and tangential. This module replaces the ideal actuation
     state ─────────────────────┘   ▲                                      │ thrust
                                    └────── u_realized (frame C) ◄─────────┘
 
+In the sampled closed loop the allocation runs in the flight controller's update instead
+(`PflController(..., thrusters=)`, its mixer, calling `ThrustAllocation.CalcThrustCommand`), and
+the block takes the held commands (`MakeThrusters(..., command_input=True)`: C++ systems only).
+
 Geometry (platform frame P, the body frame of the URDF body `platform`): thruster i sits at
 p_i = r [cos a_i, sin a_i, 0] (arm angle a_i from x_P towards y_P). Its thrust axis starts
 along +z_P and is turned by turn_i * 90 deg about the outward radial axis e_r,i
@@ -575,6 +579,9 @@ def ThrustAllocation_(T):
         `wrench` and `state`) and `u_realized` (n_u, frame C: the wrench of `thrust`, from
         `thrust` and `state`). R_PC comes from the mechanism's nominal plant, by frame name.
         For AutoDiffXd the derivative is that of the exact allocation (ThrustAllocator.linear_map).
+
+        The flight controller's mixer (`PflController(..., thrusters=)`) calls this class's
+        `CalcThrustCommand` in its own update, outside any diagram.
         """
 
         def _construct(self, mechanism_name: str, config: ThrustersConfig, converter=None):
@@ -828,46 +835,70 @@ def propeller_infos(plant, config: ThrustersConfig) -> list[PropellerInfo]:
     return infos
 
 
-def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | None = None):
+def MakeThrusters(
+    plant, mechanism, config: ThrustersConfig, *, period: float | None = None, command_input: bool = False
+):
     """A Diagram named `thrusters`: input ports `wrench` (u, frame C), `state` (of the plant
     the controller acts on), `body_poses` (the simulated plant's); output ports
     `spatial_forces`, `thrust`, `thrust_command` and `u_realized` (electrical power and
     energy: `electrical_power`, `electrical_energy` of the logged thrust). With
     `period`, the thrust commands are held (ZeroOrderHold) at that period: the allocation
     runs at the flight controller's rate instead of continuously, and `thrust_command` is the held
-    command."""
+    command.
+
+    With `command_input`, the block does not allocate: its input `thrust_command` takes the
+    commands another system allocated and holds, the flight controller's mixer
+    (`PflController(..., period=, thrusters=)`: the allocation in the controller's own sample,
+    one Python update per sample instead of two systems). It then has only C++ systems, and no
+    `wrench` or `state` input and no `thrust_command` or `u_realized` output (`realized_wrench`
+    gives u_realized of logged samples; `simulate` records it)."""
     config.check(Checker("thrusters config"))
+    if command_input and period is not None:
+        raise ValueError("MakeThrusters: with command_input the commands come held; give no period")
     N = config.count
     builder = DiagramBuilder()
-    allocation = builder.AddNamedSystem("thrust_allocation", ThrustAllocation(mechanism.name, config))
-    builder.ExportInput(allocation.get_wrench_input_port(), "wrench")
-    builder.ExportInput(allocation.get_state_input_port(), "state")
-    command = allocation.get_thrust_command_output_port()
+    if command_input:
+        allocation = None
+        command = None  # the exported input `thrust_command`, fed to the first system below
+    else:
+        allocation = builder.AddNamedSystem("thrust_allocation", ThrustAllocation(mechanism.name, config))
+        builder.ExportInput(allocation.get_wrench_input_port(), "wrench")
+        builder.ExportInput(allocation.get_state_input_port(), "state")
+        command = allocation.get_thrust_command_output_port()
     if period is not None:
         hold = builder.AddNamedSystem("thrust_command_hold", ZeroOrderHold(period, N))
         builder.Connect(command, hold.get_input_port())
         command = hold.get_output_port()
+
     # The command as the motors receive it: held with `period` (at t_k a logger still sees sample
     # k-1's command, as the allocation computed it in the updates of t_k-1; evaluating the
     # allocation in a publish at t_k instead would see the inputs before that instant's
     # unrestricted updates, e.g. the sensors' noise, not the ones the hold sampled).
-    builder.ExportOutput(command, "thrust_command")
+    def feed(input_port):
+        if command is None:
+            builder.ExportInput(input_port, "thrust_command")
+        else:
+            builder.Connect(command, input_port)
+
+    if command is not None:
+        builder.ExportOutput(command, "thrust_command")
     if config.has_motor_lag():
         lag = builder.AddNamedSystem("motor_lag", FirstOrderLowPassFilter(config.time_constant, N))
-        builder.Connect(command, lag.get_input_port())
+        feed(lag.get_input_port())
         command = lag.get_output_port()
     limits = builder.AddNamedSystem(
         "thrust_limits", Saturation(np.full(N, config.min_thrust), np.full(N, config.max_thrust))
     )
-    builder.Connect(command, limits.get_input_port())
+    feed(limits.get_input_port())
     thrust = limits.get_output_port()
     propellers = builder.AddNamedSystem("propellers", Propeller(propeller_infos(plant, config)))
     builder.Connect(thrust, propellers.get_command_input_port())
     builder.ExportInput(propellers.get_body_poses_input_port(), "body_poses")
     builder.ExportOutput(propellers.get_spatial_forces_output_port(), "spatial_forces")
-    builder.Connect(thrust, allocation.get_thrust_input_port())
     builder.ExportOutput(thrust, "thrust")
-    builder.ExportOutput(allocation.get_u_realized_output_port(), "u_realized")
+    if allocation is not None:
+        builder.Connect(thrust, allocation.get_thrust_input_port())
+        builder.ExportOutput(allocation.get_u_realized_output_port(), "u_realized")
     diagram = builder.Build()
     diagram.set_name(THRUSTERS)
     return diagram

@@ -132,7 +132,7 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
     u's components), the thrusters' C++ primitives alone (hold, motor lag, limits, the four
     rotors' Propeller), the thruster block as the closed loop uses it (MakeThrusters with
     command_input: the held commands come from the controller's mixer, here a constant; with
-    the u_realized system, unevaluated) and the block with its own allocation system
+    no u_realized) and the block with its own allocation system
     (MakeThrusters with period: the allocation fed the plant's state, then a ZeroOrderHold).
     Case A's integrator and initial state."""
     from pydrake.multibody.plant import Propeller
@@ -177,7 +177,6 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
         elif kind == "thruster block (mixer's)":
             thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, command_input=True))
             builder.Connect(held(builder, np.full(config.count, 5.0)), thrusters.GetInputPort("thrust_command"))
-            builder.Connect(plant.get_state_output_port(), thrusters.GetInputPort("state"))
             builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
             forces = thrusters.GetOutputPort("spatial_forces")
         else:

@@ -19,6 +19,7 @@ from drake_pfl.checks import Checker, ConfigError
 from drake_pfl.model import LOAD_BODY, PLATFORM_BODY, get_mechanism, make_plant
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import simulate
+from drake_pfl.systems import chain_model
 from drake_pfl.systems import wind as wind_module
 from drake_pfl.systems.crane import make_crane_plant
 from drake_pfl.systems.wind import (
@@ -204,7 +205,7 @@ def test_the_compiled_kernel_gives_the_python_kernels_floats():
 def test_the_drag_takes_up_the_compiled_kernel_after_its_calls_through_the_output_port(monkeypatch):
     if compiled_drag_kernel() is None:
         pytest.skip("numba kernels are off (DRAKE_PFL_NO_NUMBA) or not installed")
-    monkeypatch.setattr(wind_module, "_COMPILED", {})  # as in a process without a drag before
+    monkeypatch.setattr(chain_model, "_COMPILED", {})  # as in a process without a drag before
     plant = PLANTS["suspended_platform"]()
     drag = AerodynamicDrag(plant, WindConfig())
     context = drag.CreateDefaultContext()
@@ -224,7 +225,7 @@ def test_the_drag_takes_up_the_compiled_kernel_after_its_calls_through_the_outpu
 
 def test_without_numba_the_drag_stays_on_the_plants_jacobians(monkeypatch):
     monkeypatch.setenv("DRAKE_PFL_NO_NUMBA", "1")
-    monkeypatch.setattr(wind_module, "_COMPILED", {})
+    monkeypatch.setattr(chain_model, "_COMPILED", {})
     plant = PLANTS["suspended_platform"]()
     drag = AerodynamicDrag(plant, WindConfig())
     assert drag.uses_chain_kernel() and not drag.use_compiled_kernel() and not drag.evaluates_compiled()
@@ -233,13 +234,13 @@ def test_without_numba_the_drag_stays_on_the_plants_jacobians(monkeypatch):
 
 
 def test_a_chain_that_does_not_verify_falls_back_to_the_plant(monkeypatch):
-    kernel = wind_module._drag_kernel
+    kernel = wind_module.drag_kernel
 
-    def off_by_a_nanometre(u, chain, kinematics, tau):  # a chain read wrongly
-        kernel(u, chain, kinematics, tau)
+    def off_by_a_nanometre(u, chain, drag, kinematics, tau):  # a chain read wrongly
+        kernel(u, chain, drag, kinematics, tau)
         kinematics[:, :3] += 1e-9
 
-    monkeypatch.setattr(wind_module, "_drag_kernel", off_by_a_nanometre)
+    monkeypatch.setattr(wind_module, "drag_kernel", off_by_a_nanometre)
     plant = PLANTS["suspended_platform"]()
     drag = AerodynamicDrag(plant, WindConfig())
     assert not drag.uses_chain_kernel() and not drag.use_compiled_kernel()

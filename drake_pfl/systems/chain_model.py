@@ -72,6 +72,75 @@ def _rotate(A, row, start, out):  # pragma: no cover (compiled)
             out[i, j] = A[i, 0] * row[start + j] + A[i, 1] * row[start + 3 + j] + A[i, 2] * row[start + 6 + j]
 
 
+def _link_poses(x, chain, R, p, ax, o, pf):  # pragma: no cover (compiled)
+    """The poses of the chain's links at the positions leading x (q first), written into zeroed
+    arrays: per link R_WB (R), p_WBo (p), the joint's axis in W (ax), the origin p_WMo of the
+    joint's frame M (o) and that of its frame F (pf). Link k is the body B after its joint:
+    X_WB = X_WP X_PF X_FM(q) X_MB, X_FM a rotation about the axis by q (revolute) or a
+    translation along it by q (prismatic); a weld's row holds its whole X_PB as X_PF."""
+    n = chain.shape[0]
+    R_WF = np.empty((3, 3))
+    R_FM = np.empty((3, 3))
+    R_WM = np.empty((3, 3))
+    for i in range(3):
+        R[0, i, i] = 1.0
+    for k in range(1, n):
+        par, kind = int(chain[k, _PARENT]), int(chain[k, _KIND])
+        _rotate(R[par], chain[k], _X_PF, R_WF)  # R_WF = R_WP R_PF
+        for i in range(3):
+            pf[k, i] = p[par, i] + (
+                R[par, i, 0] * chain[k, _X_PF + 9]
+                + R[par, i, 1] * chain[k, _X_PF + 10]
+                + R[par, i, 2] * chain[k, _X_PF + 11]
+            )
+        if kind == _FIXED:
+            for i in range(3):
+                p[k, i] = pf[k, i]
+                for j in range(3):
+                    R[k, i, j] = R_WF[i, j]
+            continue
+        ux, uy, uz = chain[k, _AXIS], chain[k, _AXIS + 1], chain[k, _AXIS + 2]
+        qk = x[int(chain[k, _Q])]
+        for i in range(3):
+            ax[k, i] = R_WF[i, 0] * ux + R_WF[i, 1] * uy + R_WF[i, 2] * uz
+        if kind == _REVOLUTE:
+            c, s = math.cos(qk), math.sin(qk)
+            t = 1.0 - c
+            R_FM[0, 0], R_FM[0, 1], R_FM[0, 2] = t * ux * ux + c, t * ux * uy - s * uz, t * ux * uz + s * uy
+            R_FM[1, 0], R_FM[1, 1], R_FM[1, 2] = t * ux * uy + s * uz, t * uy * uy + c, t * uy * uz - s * ux
+            R_FM[2, 0], R_FM[2, 1], R_FM[2, 2] = t * ux * uz - s * uy, t * uy * uz + s * ux, t * uz * uz + c
+            for i in range(3):
+                o[k, i] = pf[k, i]
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, 0] * R_FM[0, j] + R_WF[i, 1] * R_FM[1, j] + R_WF[i, 2] * R_FM[2, j]
+        else:  # _PRISMATIC: M's origin moves along the axis by q
+            for i in range(3):
+                o[k, i] = pf[k, i] + ax[k, i] * qk
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, j]
+        _rotate(R_WM, chain[k], _X_MB, R[k])  # R_WB = R_WM R_MB
+        for i in range(3):
+            p[k, i] = o[k, i] + (
+                R_WM[i, 0] * chain[k, _X_MB + 9] + R_WM[i, 1] * chain[k, _X_MB + 10] + R_WM[i, 2] * chain[k, _X_MB + 11]
+            )
+
+
+def _body_jacobians(k, chain, p, ax, o, Jw, Jv):  # pragma: no cover (compiled)
+    """J_w and J_vBo (3 x nv each, into zeroed arrays) of link k's body origin, from the poses
+    of `_link_poses`: a revolute joint's column is a_W (in J_w) and a_W x (p_WBo - p_WMo) (in
+    J_v), a prismatic joint's a_W (in J_v)."""
+    j = k
+    while j > 0:
+        kind, col = int(chain[j, _KIND]), int(chain[j, _V])
+        if kind == _REVOLUTE:
+            r0, r1, r2 = p[k, 0] - o[j, 0], p[k, 1] - o[j, 1], p[k, 2] - o[j, 2]
+            Jw[0, col], Jw[1, col], Jw[2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
+            Jv[0, col], Jv[1, col], Jv[2, col] = _cross(ax[j, 0], ax[j, 1], ax[j, 2], r0, r1, r2)
+        elif kind == _PRISMATIC:
+            Jv[0, col], Jv[1, col], Jv[2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
+        j = int(chain[j, _PARENT])
+
+
 def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau):  # pragma: no cover (compiled)
     """The chain's kinematics and dynamics terms at x = (q, v), written into zeroed arrays: per
     link R_WB (R), w_WB (w), and at vdot = 0 alpha_WB (al) and a_WBo (ac), the Jacobians J_w (Jw)
@@ -84,23 +153,13 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
     v = np.zeros((n, 3))  # v_WBo
     ax = np.zeros((n, 3))  # the joint's axis in W
     o = np.zeros((n, 3))  # p_WMo, the origin of the joint's frame M
-    R_WF = np.empty((3, 3))
-    p_WF = np.empty(3)
-    R_FM = np.empty((3, 3))
-    R_WM = np.empty((3, 3))
-    for i in range(3):
-        R[0, i, i] = 1.0
+    pf = np.zeros((n, 3))  # p_WFo, the origin of the joint's frame F
+    _link_poses(x, chain, R, p, ax, o, pf)
+    # The velocities and the accelerations at vdot = 0, from the world out.
     for k in range(1, n):
         par, kind = int(chain[k, _PARENT]), int(chain[k, _KIND])
-        _rotate(R[par], chain[k], _X_PF, R_WF)  # R_WF = R_WP R_PF
-        for i in range(3):
-            p_WF[i] = p[par, i] + (
-                R[par, i, 0] * chain[k, _X_PF + 9]
-                + R[par, i, 1] * chain[k, _X_PF + 10]
-                + R[par, i, 2] * chain[k, _X_PF + 11]
-            )
         # The velocity and bias acceleration of F's origin (fixed in the parent).
-        r0, r1, r2 = p_WF[0] - p[par, 0], p_WF[1] - p[par, 1], p_WF[2] - p[par, 2]
+        r0, r1, r2 = pf[k, 0] - p[par, 0], pf[k, 1] - p[par, 1], pf[k, 2] - p[par, 2]
         wx, wy, wz = w[par, 0], w[par, 1], w[par, 2]
         c0, c1, c2 = _cross(wx, wy, wz, r0, r1, r2)
         vf0, vf1, vf2 = v[par, 0] + c0, v[par, 1] + c1, v[par, 2] + c2
@@ -109,30 +168,15 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
         af0, af1, af2 = ac[par, 0] + d0 + e0, ac[par, 1] + d1 + e1, ac[par, 2] + d2 + e2
         if kind == _FIXED:
             for i in range(3):
-                p[k, i] = p_WF[i]
                 w[k, i] = w[par, i]
                 al[k, i] = al[par, i]
-                for j in range(3):
-                    R[k, i, j] = R_WF[i, j]
             v[k, 0], v[k, 1], v[k, 2] = vf0, vf1, vf2
             ac[k, 0], ac[k, 1], ac[k, 2] = af0, af1, af2
             continue
-        ux, uy, uz = chain[k, _AXIS], chain[k, _AXIS + 1], chain[k, _AXIS + 2]
         qk = x[int(chain[k, _Q])]
         qd = x[nv + int(chain[k, _V])]
-        for i in range(3):
-            ax[k, i] = R_WF[i, 0] * ux + R_WF[i, 1] * uy + R_WF[i, 2] * uz
         a0, a1, a2 = ax[k, 0], ax[k, 1], ax[k, 2]
         if kind == _REVOLUTE:
-            c, s = math.cos(qk), math.sin(qk)
-            t = 1.0 - c
-            R_FM[0, 0], R_FM[0, 1], R_FM[0, 2] = t * ux * ux + c, t * ux * uy - s * uz, t * ux * uz + s * uy
-            R_FM[1, 0], R_FM[1, 1], R_FM[1, 2] = t * ux * uy + s * uz, t * uy * uy + c, t * uy * uz - s * ux
-            R_FM[2, 0], R_FM[2, 1], R_FM[2, 2] = t * ux * uz - s * uy, t * uy * uz + s * ux, t * uz * uz + c
-            for i in range(3):
-                o[k, i] = p_WF[i]
-                for j in range(3):
-                    R_WM[i, j] = R_WF[i, 0] * R_FM[0, j] + R_WF[i, 1] * R_FM[1, j] + R_WF[i, 2] * R_FM[2, j]
             w[k, 0], w[k, 1], w[k, 2] = wx + a0 * qd, wy + a1 * qd, wz + a2 * qd
             g0, g1, g2 = _cross(wx, wy, wz, a0 * qd, a1 * qd, a2 * qd)
             al[k, 0], al[k, 1], al[k, 2] = al[par, 0] + g0, al[par, 1] + g1, al[par, 2] + g2
@@ -140,11 +184,8 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
             ao0, ao1, ao2 = af0, af1, af2
         else:  # _PRISMATIC: M's origin moves along the axis by q
             for i in range(3):
-                o[k, i] = p_WF[i] + ax[k, i] * qk
                 w[k, i] = w[par, i]
                 al[k, i] = al[par, i]
-                for j in range(3):
-                    R_WM[i, j] = R_WF[i, j]
             m0, m1, m2 = a0 * qk, a1 * qk, a2 * qk
             h0, h1, h2 = _cross(wx, wy, wz, m0, m1, m2)
             vo0, vo1, vo2 = vf0 + h0 + a0 * qd, vf1 + h1 + a1 * qd, vf2 + h2 + a2 * qd
@@ -152,11 +193,6 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
             j0, j1, j2 = _cross(wx, wy, wz, h0, h1, h2)
             k0, k1, k2 = _cross(wx, wy, wz, a0 * qd, a1 * qd, a2 * qd)
             ao0, ao1, ao2 = af0 + i0 + j0 + 2.0 * k0, af1 + i1 + j1 + 2.0 * k1, af2 + i2 + j2 + 2.0 * k2
-        _rotate(R_WM, chain[k], _X_MB, R[k])  # R_WB = R_WM R_MB
-        for i in range(3):
-            p[k, i] = o[k, i] + (
-                R_WM[i, 0] * chain[k, _X_MB + 9] + R_WM[i, 1] * chain[k, _X_MB + 10] + R_WM[i, 2] * chain[k, _X_MB + 11]
-            )
         # The body origin from M's: v = v_Mo + w x r, a = a_Mo + alpha x r + w x (w x r).
         r0, r1, r2 = p[k, 0] - o[k, 0], p[k, 1] - o[k, 1], p[k, 2] - o[k, 2]
         c0, c1, c2 = _cross(w[k, 0], w[k, 1], w[k, 2], r0, r1, r2)
@@ -166,16 +202,7 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
         ac[k, 0], ac[k, 1], ac[k, 2] = ao0 + d0 + e0, ao1 + d1 + e1, ao2 + d2 + e2
     # Jacobians of each body origin: J_w[k] and J_v[k] (3 x nv each).
     for k in range(1, n):
-        j = k
-        while j > 0:
-            kind, col = int(chain[j, _KIND]), int(chain[j, _V])
-            if kind == _REVOLUTE:
-                r0, r1, r2 = p[k, 0] - o[j, 0], p[k, 1] - o[j, 1], p[k, 2] - o[j, 2]
-                Jw[k, 0, col], Jw[k, 1, col], Jw[k, 2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
-                Jv[k, 0, col], Jv[k, 1, col], Jv[k, 2, col] = _cross(ax[j, 0], ax[j, 1], ax[j, 2], r0, r1, r2)
-            elif kind == _PRISMATIC:
-                Jv[k, 0, col], Jv[k, 1, col], Jv[k, 2, col] = ax[j, 0], ax[j, 1], ax[j, 2]
-            j = int(chain[j, _PARENT])
+        _body_jacobians(k, chain, p, ax, o, Jw[k], Jv[k])
     # M and the generalized forces tau (gravity, velocity terms, damping, actuation).
     Jc = np.empty((3, nv))
     I_W = np.empty((3, 3))
@@ -248,6 +275,10 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
             jp0, jp1, jp2 = Jv[k, 0, a] + c0, Jv[k, 1, a] + c1, Jv[k, 2, a] + c2
             tau[a] += F * (jp0 * dz[0] + jp1 * dz[1] + jp2 * dz[2])
             tau[a] += T * (Jw[k, 0, a] * dz[0] + Jw[k, 1, a] * dz[1] + Jw[k, 2, a] * dz[2])
+
+
+# The plain helpers the kernels call, compiled with each kernel (compiled.compiled).
+_HELPERS = (_cross, _rotate, _link_poses, _body_jacobians)
 
 
 def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
@@ -403,25 +434,74 @@ def _basis_kernel(x, chain, g_W, forces, sensors, T, delta, scale, basis):  # pr
         basis[0, r * nx + r] += 1.0
 
 
+def drag_kernel(u, chain, drag, kinematics, tau):  # pragma: no cover (compiled)
+    """The aerodynamic drag (drake_pfl/systems/wind.py) as generalized forces: tau = sum_B
+    J_vBo^T F_B, F_B = c_B |w - v_WBo| (w - v_WBo), v_WBo = J_vBo v, for u = (q, v, w_W), the
+    chain table `chain` and the drag table `drag` (one row per body, in its order: the body's
+    link and c_B = 1/2 rho CdA). Writes tau (nv) and, per drag body (its row of `kinematics`,
+    3 + 3 nv), p_WBo and then J_vBo row-major. Plain loops: the same function runs compiled
+    (numba) and in Python, to the same floats."""
+    n = chain.shape[0]
+    nv = tau.shape[0]
+    nq = u.shape[0] - 3 - nv
+    R = np.zeros((n, 3, 3))
+    p = np.zeros((n, 3))
+    ax = np.zeros((n, 3))
+    o = np.zeros((n, 3))
+    pf = np.zeros((n, 3))
+    _link_poses(u, chain, R, p, ax, o, pf)
+    Jw = np.empty((3, nv))
+    Jv = np.empty((3, nv))
+    for j in range(nv):
+        tau[j] = 0.0
+    for slot in range(drag.shape[0]):
+        k = int(drag[slot, 0])
+        for i in range(3):
+            for j in range(nv):
+                Jw[i, j] = 0.0
+                Jv[i, j] = 0.0
+        _body_jacobians(k, chain, p, ax, o, Jw, Jv)
+        J = kinematics[slot]  # p_WBo, then J_vBo row-major
+        for i in range(3):
+            J[i] = p[k, i]
+            for j in range(nv):
+                J[3 + i * nv + j] = Jv[i, j]
+        # The air's velocity relative to Bo, w - J v, and the drag F = c |w - v| (w - v).
+        e0, e1, e2 = u[nq + nv], u[nq + nv + 1], u[nq + nv + 2]
+        for j in range(nv):
+            vj = u[nq + j]
+            e0 -= Jv[0, j] * vj
+            e1 -= Jv[1, j] * vj
+            e2 -= Jv[2, j] * vj
+        f = drag[slot, 1] * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        F0, F1, F2 = f * e0, f * e1, f * e2
+        for j in range(nv):
+            tau[j] += Jv[0, j] * F0 + Jv[1, j] * F1 + Jv[2, j] * F2
+
+
 def _row_of(X) -> np.ndarray:
     """[R row-major, p] (12) of a RigidTransform."""
     return np.concatenate((X.rotation().matrix().ravel(), X.translation()))
 
 
-def chain_table(plant) -> tuple[np.ndarray, dict] | None:
+def chain_table(plant, *, dynamics: bool = True) -> tuple[np.ndarray, dict] | None:
     """The chain table of every body of the finalized `plant` (see _PARENT ..) and each body
-    index's row, or None when a joint is not a weld, a revolute or a prismatic joint, when q and
-    v differ in size, when the plant has a force element besides gravity, gravity off for a
-    model instance or a joint actuator with reflected rotor inertia (none written here)."""
-    if plant.num_force_elements() != 1 or plant.num_positions() != plant.num_velocities():
+    index's row, or None when a joint is not a weld, a revolute or a prismatic joint or when q and
+    v differ in size; with `dynamics` (the model's f, M and h) also when the plant has a force
+    element besides gravity, gravity off for a model instance or a joint actuator with reflected
+    rotor inertia (none written here). Without it the table serves the kinematics only (the drag)."""
+    if plant.num_positions() != plant.num_velocities():
         return None
-    for index in plant.GetJointActuatorIndices():
-        actuator = plant.get_joint_actuator(index)
-        if actuator.default_rotor_inertia() * actuator.default_gear_ratio() ** 2 != 0.0:
+    if dynamics:
+        if plant.num_force_elements() != 1:
             return None
-    gravity = plant.gravity_field()
-    if not all(gravity.is_enabled(ModelInstanceIndex(i)) for i in range(plant.num_model_instances())):
-        return None
+        for index in plant.GetJointActuatorIndices():
+            actuator = plant.get_joint_actuator(index)
+            if actuator.default_rotor_inertia() * actuator.default_gear_ratio() ** 2 != 0.0:
+                return None
+        gravity = plant.gravity_field()
+        if not all(gravity.is_enabled(ModelInstanceIndex(i)) for i in range(plant.num_model_instances())):
+            return None
     inboard = {}
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
@@ -509,7 +589,7 @@ def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
     return rows
 
 
-_COMPILED = {}  # "terms", "model", "mass_bias", "basis": the compiled kernels, or None without numba
+_COMPILED = {}  # "terms", "model", "mass_bias", "basis", "drag": the compiled kernels, or None without numba
 # The Jacobian basis' finite differences: the step, relative to 1 + |x_j|, about the fifth root of
 # the machine epsilon, which balances the five-point stencil's truncation (step^4) against
 # rounding (eps / step); and the size of the wrenches whose parts are taken (see _basis_kernel).
@@ -547,7 +627,7 @@ def compiled_chain_terms():
         _warm_up_terms,
         what="the compiled chain model",
         fallback="Drake's plant",
-        helpers=(_cross, _rotate),
+        helpers=_HELPERS,
     )
 
 
@@ -564,7 +644,7 @@ def compiled_model_kernel():
         _warm_up_model,
         what="StateEstimator: the compiled chain model",
         fallback="the model diagram",
-        helpers=(_cross, _rotate),
+        helpers=_HELPERS,
         linked={"_chain_terms": terms},
     )
 
@@ -611,6 +691,32 @@ def compiled_basis_kernel():
         what="StateEstimator: the compiled Jacobian basis",
         fallback="the AutoDiffXd model diagram",
         linked={"_model_kernel": model},
+    )
+
+
+def _warm_up_drag():
+    """A world and one revolute link that feels drag, of the drag kernel's argument types."""
+    _, _, chain, _, _, _, _, _ = _warm_up_model()
+    return np.zeros(5), chain, np.array([[1.0, 1.0]]), np.zeros((1, 6)), np.zeros(1)
+
+
+def loaded_drag_kernel():
+    """The compiled drag kernel if this process has it already (an earlier drag took it up),
+    else None; it compiles or loads nothing."""
+    return _COMPILED.get("drag")
+
+
+def compiled_drag_kernel():
+    """`drag_kernel` compiled by numba (cached on disk), or None when numba is not installed or
+    DRAKE_PFL_NO_NUMBA is set (then the drag stays on the plant's Jacobians)."""
+    return compiled.compiled(
+        _COMPILED,
+        "drag",
+        drag_kernel,
+        _warm_up_drag,
+        what="AerodynamicDrag: the compiled kernel",
+        fallback="the plant's Jacobians",
+        helpers=_HELPERS,
     )
 
 

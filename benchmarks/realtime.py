@@ -31,10 +31,13 @@ state difference over the run. `--profile N` prints the N most expensive functio
 (cProfile, by own time) of one simulate() run. Also the same case A on estimated state
 (diagrams/case_a_estimated.yaml: simulated IMUs and the EKF in the loop), the estimator's
 cost per step and its model's per call (f and h through the model diagram and on the compiled
-chain model), unless --no-estimated.
+chain model), and the estimated loop's floor: the same loop fed back through a no-op estimator
+(`NoOpEstimator`: it evaluates the IMUs' readings and the wrench at each sample, as the EKF does,
+and holds the true state), with and without the sensor noise, unless --no-estimated.
 """
 
 import argparse
+import copy
 import cProfile
 import io
 import os
@@ -324,6 +327,92 @@ def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
         state_estimator.COMPILE_AFTER_SAMPLES = after
 
 
+class NoOpEstimator(LeafSystem):
+    """A stand-in for the EKF: at each sample it evaluates the IMUs' readings and the wrench (as
+    the EKF does, so the sensing chain and its noise run) and holds the true state it is fed,
+    for the controller. What any estimator in this diagram pays before its own arithmetic."""
+
+    def __init__(self, num_readings: int, num_inputs: int, nx: int, period: float):
+        super().__init__()
+        self._readings = self.DeclareVectorInputPort("measurement", num_readings)
+        self._wrench = self.DeclareVectorInputPort("wrench", num_inputs)
+        self._true_state = self.DeclareVectorInputPort("true_state", nx)
+        self._x = self.DeclareDiscreteState(nx)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        self.DeclareStateOutputPort("state", self._x)
+
+    def _Update(self, context, discrete_state):
+        self._readings.Eval(context)
+        self._wrench.Eval(context)
+        discrete_state.set_value(self._x, self._true_state.Eval(context))
+
+
+def estimated_floor_us(scenario, duration: float, repeats: int) -> dict[str, float]:
+    """CPU us per sample (best of `repeats`, after COMPILE_AFTER_SAMPLES samples so that the
+    kernels are in use) of the estimated loop's floor: the builder's plant, ideal actuation,
+    controller (own hold) and reference, fed back through `NoOpEstimator` reading the builder's
+    IMUs with their noise (`AddImus`), and without the noise; against the loop on true state
+    built the same way."""
+    from pydrake.common import RandomGenerator
+
+    from drake_pfl.builder import (
+        AddImus,
+        AddPflController,
+        AddPlant,
+        AddPlatformActuation,
+        AddReference,
+        SumSpatialForces,
+    )
+    from drake_pfl.systems.state_estimator import COMPILE_AFTER_SAMPLES
+
+    period = 1.0 / scenario.controller.rate_hz
+    start = (COMPILE_AFTER_SAMPLES + 200) * period
+
+    def build_floor(kind):
+        builder = DiagramBuilder()
+        plant = AddPlant(builder, scenario).plant
+        actuation = AddPlatformActuation(builder, plant, scenario.mechanism)
+        SumSpatialForces(builder, plant, [actuation.spatial_forces])
+        controller = AddPflController(builder, scenario, hold=True)
+        builder.Connect(AddReference(builder, scenario), controller.reference)
+        builder.Connect(controller.wrench, actuation.wrench)
+        state = plant.get_state_output_port()
+        if kind != "true state":
+            imus = AddImus(builder, plant, scenario, with_noise=kind == "IMUs with noise")
+            n = state.size()
+            stand_in = builder.AddSystem(NoOpEstimator(imus.measurement.size(), controller.wrench.size(), n, period))
+            builder.Connect(imus.measurement, stand_in.get_input_port(0))
+            builder.Connect(controller.wrench, stand_in.get_input_port(1))
+            builder.Connect(state, stand_in.get_input_port(2))
+            state = stand_in.get_output_port(0)
+        builder.Connect(state, controller.state)
+        for port in (plant.get_state_output_port(), controller.wrench):
+            LogVectorOutput(port, builder, publish_period=period)
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        config = copy.copy(scenario.simulator)
+        config.max_step_size = period * (1 + 1e-9)  # as simulate() sets it
+        ApplySimulatorConfig(config, simulator)
+        context = simulator.get_mutable_context()
+        diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+        plant.SetPositionsAndVelocities(
+            plant.GetMyMutableContextFromRoot(context), np.concatenate((scenario.q0(), scenario.v0()))
+        )
+        controller.controller.use_compiled_kernel()
+        return simulator
+
+    kinds = ("true state", "IMUs without noise", "IMUs with noise")
+    best = dict.fromkeys(kinds, np.inf)
+    for _ in range(repeats):
+        for kind in kinds:
+            simulator = build_floor(kind)
+            simulator.AdvanceTo(start)
+            cpu = time.process_time()
+            simulator.AdvanceTo(start + duration)
+            best[kind] = min(best[kind], (time.process_time() - cpu) / (duration / period) * 1e6)
+    return best
+
+
 def profile_simulate(scenario, top: int) -> str:
     profiler = cProfile.Profile()
     profiler.enable()
@@ -449,6 +538,8 @@ def main():
     for label, compiled in (("compiled", True), ("numpy", False)):
         plain, refresh = min(estimator_cost_us(estimated, compiled=compiled) for _ in range(args.repeats))
         mean = ((p - 1) * plain + refresh) / p
+        if compiled:
+            compiled_plain = plain
         print(
             f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the Jacobian refresh every "
             f"{p} steps ({'the chain model' if compiled else 'AutoDiffXd'}): {mean:.1f} us on average"
@@ -457,6 +548,16 @@ def main():
     print(
         f"  the estimator's model per call: f {f_diagram:.1f} us, h {h_diagram:.1f} us through the model "
         f"diagram; f {f_chain:.1f} us, h {h_chain:.1f} us on the compiled chain model (3 calls per sample)"
+    )
+    floor = estimated_floor_us(load_scenario(CASE_A_ESTIMATED), 4.0, args.repeats)
+    print("  the floor (CPU per sample at steady state, 4 s): the same loop fed back through a no-op")
+    print("  estimator that evaluates the IMUs' readings and the wrench each sample and holds the true state:")
+    for kind, us in floor.items():
+        print(f"    {kind:22s} {us:7.1f} us per sample ({1e6 / us / 1e3:.2f} x real time)")
+    budget = 200.0 - floor["IMUs with noise"]
+    print(
+        f"    5x real time is 200 us per sample: {budget:.0f} us left for the EKF's own work "
+        f"(the EKF step alone above: {compiled_plain:.0f} us, on the compiled chain model)"
     )
     ratio = T_est / wall_est
     print(f"  target >= 5x real time (wall): {ratio:.2f}x, {'met' if ratio >= 5 else 'NOT met'}")

@@ -224,16 +224,11 @@ class StateEstimator(LeafSystem):
         )
 
         # The stored estimate, covariance and count of skipped samples, as of the last
-        # sample (for logging: at t_k these still hold sample k-1's values).
-        def stored(index):
-            return dict(
-                calc=lambda c, o: o.SetFromVector(c.get_discrete_state(index).value()),
-                prerequisites_of_calc={self.discrete_state_ticket(index)},
-            )
-
-        self._estimate_out = self.DeclareVectorOutputPort("estimate", nx, **stored(self._x_index))
-        self._covariance_out = self.DeclareVectorOutputPort("covariance", nx * nx, **stored(self._P_index))
-        self._skipped_out = self.DeclareVectorOutputPort("skipped_samples", 1, **stored(self._skipped_index))
+        # sample (for logging: at t_k these still hold sample k-1's values): state output
+        # ports, which Drake evaluates without a Python callback.
+        self._estimate_out = self.DeclareStateOutputPort("estimate", self._x_index)
+        self._covariance_out = self.DeclareStateOutputPort("covariance", self._P_index)
+        self._skipped_out = self.DeclareStateOutputPort("skipped_samples", self._skipped_index)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
 
     def get_measurement_input_port(self):

@@ -330,7 +330,9 @@ def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
 class NoOpEstimator(LeafSystem):
     """A stand-in for the EKF: at each sample it evaluates the IMUs' readings and the wrench (as
     the EKF does, so the sensing chain and its noise run) and holds the true state it is fed,
-    for the controller. What any estimator in this diagram pays before its own arithmetic."""
+    for the controller: what any estimator in this diagram pays before its own arithmetic. Its
+    `state` is the true state of the last sample (held: one sample late, unlike the EKF's
+    x̂_k|k), which changes the trajectory a little, not the cost."""
 
     def __init__(self, num_readings: int, num_inputs: int, nx: int, period: float):
         super().__init__()
@@ -339,7 +341,19 @@ class NoOpEstimator(LeafSystem):
         self._true_state = self.DeclareVectorInputPort("true_state", nx)
         self._x = self.DeclareDiscreteState(nx)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
-        self.DeclareStateOutputPort("state", self._x)
+        self._state = self.DeclareStateOutputPort("state", self._x)
+
+    def get_measurement_input_port(self):
+        return self._readings
+
+    def get_wrench_input_port(self):
+        return self._wrench
+
+    def get_true_state_input_port(self):
+        return self._true_state
+
+    def get_state_output_port(self):
+        return self._state
 
     def _Update(self, context, discrete_state):
         self._readings.Eval(context)
@@ -380,11 +394,13 @@ def estimated_floor_us(scenario, duration: float, repeats: int) -> dict[str, flo
         if kind != "true state":
             imus = AddImus(builder, plant, scenario, with_noise=kind == "IMUs with noise")
             n = state.size()
-            stand_in = builder.AddSystem(NoOpEstimator(imus.measurement.size(), controller.wrench.size(), n, period))
-            builder.Connect(imus.measurement, stand_in.get_input_port(0))
-            builder.Connect(controller.wrench, stand_in.get_input_port(1))
-            builder.Connect(state, stand_in.get_input_port(2))
-            state = stand_in.get_output_port(0)
+            stand_in = builder.AddNamedSystem(
+                "no_op_estimator", NoOpEstimator(imus.measurement.size(), controller.wrench.size(), n, period)
+            )
+            builder.Connect(imus.measurement, stand_in.get_measurement_input_port())
+            builder.Connect(controller.wrench, stand_in.get_wrench_input_port())
+            builder.Connect(state, stand_in.get_true_state_input_port())
+            state = stand_in.get_state_output_port()
         builder.Connect(state, controller.state)
         for port in (plant.get_state_output_port(), controller.wrench):
             LogVectorOutput(port, builder, publish_period=period)

@@ -111,7 +111,7 @@ class ControllerBlock:
     state: InputPort
     reference: InputPort
     wrench: OutputPort
-    thrust_command: OutputPort | None = None  # with the thrusters' mixer (AddPflController thrusters=)
+    thrust_command: OutputPort | None = None  # with the thrusters' mixer (AddPflController mixer=)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -534,6 +534,7 @@ def MakeSuspendedPlatformDiagram(
         builder.Connect(reference, total.get_input_port(0))
         builder.ExportInput(total.get_input_port(1), "reference_offset")
         reference = total.get_output_port()
+        thrust_command = None
         switch = builder.AddNamedSystem(CONTROLLER_SWITCH, PortSwitch(mechanism.num_outputs))
         for mode, block in zip(modes, controllers):
             builder.Connect(block.wrench, switch.DeclareInputPort(mode))
@@ -547,7 +548,7 @@ def MakeSuspendedPlatformDiagram(
             thrust_command = thrust_switch.get_output_port()
     else:
         wrench = controllers[0].wrench
-        thrust_command = controllers[0].thrust_command
+        thrust_command = controllers[0].thrust_command  # None without the mixer
     for block in controllers:
         builder.Connect(reference, block.reference)
     if mixer:

@@ -592,19 +592,21 @@ def _sampled_thruster_loop(config, *, mixer: bool, t_final: float):
     return state_log.FindLog(context).data().T, command_log.FindLog(context).data().T, allocation
 
 
-def test_the_controllers_mixer_gives_the_loop_of_the_blocks_own_allocation_and_hold():
+@pytest.mark.parametrize("preset", ["four", "eight"])
+def test_the_controllers_mixer_gives_the_loop_of_the_blocks_own_allocation_and_hold(preset):
     """The sampled loop's allocation in the controller's update (`PflController(thrusters=)`,
     what the builder uses) against the thrusters block's own allocation system behind a
-    ZeroOrderHold: the same trajectory and the same held commands to the bit, through the
-    allocation kernel's take-up (COMPILE_AFTER_CALLS samples) and with the limits binding."""
+    ZeroOrderHold: the same trajectory and the same held commands to the bit, with the limits
+    binding; four thrusters through the closed form's kernel take-up (COMPILE_AFTER_CALLS
+    samples), eight through the QP."""
     from drake_pfl.systems.thrusters import COMPILE_AFTER_CALLS
 
-    config = four_thrusters()
-    t_final = (COMPILE_AFTER_CALLS + 300) * 1e-3
+    config = PRESETS[preset]()
+    t_final = (COMPILE_AFTER_CALLS + 300 if preset == "four" else 300) * 1e-3
     x_mixer, f_mixer, mixer = _sampled_thruster_loop(config, mixer=True, t_final=t_final)
     x_block, f_block, block = _sampled_thruster_loop(config, mixer=False, t_final=t_final)
     assert mixer.evaluates_compiled() == block.evaluates_compiled()
-    assert x_mixer.shape == x_block.shape and len(x_mixer) > COMPILE_AFTER_CALLS
+    assert x_mixer.shape == x_block.shape and len(x_mixer) > round(t_final * 1e3)
     np.testing.assert_array_equal(x_mixer, x_block)
     np.testing.assert_array_equal(f_mixer, f_block)
     assert np.isclose(f_mixer, config.max_thrust).any()  # the infeasible branch ran
@@ -621,12 +623,53 @@ def test_the_mixer_needs_a_period_and_the_command_input_no_hold():
 
 
 def test_a_controller_with_the_mixer_converts_to_autodiff_with_it():
+    """The AutoDiffXd copy's update gives the float update's wrench and thrust commands, with
+    the commands' derivatives in the state."""
     config = four_thrusters()
     controller = PflController(MECHANISM.name, PflControllerParams(), period=1e-3, thrusters=config)
     ad = controller.ToAutoDiffXd()
     assert ad.get_thrust_command_output_port().size() == config.count
-    context = ad.CreateDefaultContext()
-    assert context.num_discrete_state_groups() == 2
+    x = np.concatenate((CASE_A, np.full(5, 0.1)))
+    updates = []
+    for system, state in ((controller, x), (ad, InitializeAutoDiff(x))):
+        context = system.CreateDefaultContext()
+        assert context.num_discrete_state_groups() == 2
+        system.get_state_input_port().FixValue(context, state)
+        system.get_reference_input_port().FixValue(
+            context, np.zeros(10) if system is controller else InitializeAutoDiff(np.zeros(10), 10)
+        )
+        updates.append(system.EvalUniquePeriodicDiscreteUpdate(context))
+    for group in (0, 1):  # the wrench, the thrust commands
+        value = updates[0].get_vector(group).value()
+        ad_value = updates[1].get_vector(group).CopyToVector()
+        np.testing.assert_allclose(ExtractValue(ad_value).ravel(), value, rtol=1e-12, atol=1e-9)
+    f = updates[0].get_vector(1).value()
+    assert np.isclose(f, config.max_thrust).any() and (f > 0).any()  # the limits bind: a real test
+    gradient = ExtractGradient(updates[1].get_vector(1).CopyToVector())
+    assert gradient.shape == (config.count, 10) and np.abs(gradient).max() > 1e-3
+
+
+def test_with_an_estimator_and_thrusters_the_ekf_reads_the_controllers_held_wrench():
+    """The EKF's update at t_k predicts under u_{k-1}: its wrench input is the controller's held
+    wrench (its discrete state), between samples as at them."""
+    from drake_pfl.builder import CONTROLLER, ESTIMATOR
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.studies.simulate import build_run
+
+    s = load_scenario("case_a_thrusters")
+    s.feedback = "estimated"
+    run = build_run(s)
+    run.simulator.Initialize()
+    controller = run.station.GetSubsystemByName(CONTROLLER)
+    estimator = run.station.GetSubsystemByName(ESTIMATOR)
+    previous = None
+    for t in (0.0105, 0.0205, 0.0305):
+        run.simulator.AdvanceTo(t)
+        held = controller.GetMyContextFromRoot(run.context).get_discrete_state(0).value()
+        wrench_in = estimator.get_wrench_input_port().Eval(estimator.GetMyContextFromRoot(run.context))
+        np.testing.assert_array_equal(wrench_in, held)
+        assert np.abs(held).max() > 1.0 and (previous is None or np.abs(held - previous).max() > 1e-6)
+        previous = held.copy()
 
 
 def test_the_command_input_block_has_only_cpp_systems_and_its_ports():

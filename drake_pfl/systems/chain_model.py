@@ -20,7 +20,11 @@ written as plain loops over the chain (`_model_kernel`), compiled by numba
 - the sensors as Drake's: an accelerometer reads R_SW (a_WS - g_W), a gyroscope R_SW w_WB, the
   magnetometer (an accelerometer at rest whose "gravity" is -m_W) R_SW m_W.
 
-`ChainModel.from_diagram` returns None for a model it cannot write this way (another joint
+The same table and the same pose and Jacobian passes (`_link_poses`, `_body_jacobians`) give the
+wind's aerodynamic drag as generalized forces (`drag_kernel`, for drake_pfl/systems/wind.py), from
+a kinematics-only table (`chain_table(plant, dynamics=False)`: joints only, any force elements).
+
+`ChainModel.from_plant` returns None for a model it cannot write this way (another joint
 type, a force element other than gravity, a sensor it does not know); the estimator then stays
 on the diagram. The estimator also checks a ChainModel against the diagram at construction
 (`StateEstimator.CHAIN_VERIFY_STATES` random states and wrenches) and keeps the diagram when

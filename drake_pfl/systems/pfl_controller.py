@@ -409,6 +409,8 @@ def PflController_(T):
             self._mechanism_name = mechanism_name
             self._period = period
             self._thrusters = copy.deepcopy(thrusters)
+            if thrusters is not None:
+                thrusters.check(Checker("thrusters config"))
             # The flight controller's mixer: the actuator's allocation, run in this update.
             self._allocation = None if thrusters is None else ThrustAllocation_[T](mechanism_name, thrusters)
             # A private copy: later edits of the caller's params must not reach this

@@ -17,8 +17,10 @@ The origins' velocities v_WBo = J_vBo(q) v and the Jacobians J_vBo come from `dr
 (drake_pfl/systems/chain_model.py): the poses and Jacobians of the joint chain that the
 estimator's and the controller's chain model use, from the same table (welds, revolute and
 prismatic joints: their fixed frames, axes and coordinate indices, read from the plant by joint:
-`chain_table(plant, dynamics=False)`), verified against the plant's own kinematics at
-construction and compiled (numba, drake_pfl/systems/compiled.py; about 1 us of arithmetic). Until it is taken up (after
+`chain_table(plant, dynamics=False)`, which reads every joint of the plant: one joint of another
+type anywhere, even off the way to platform and load, leaves the drag on the plant's Jacobians),
+verified against the plant's own kinematics at construction and compiled (numba,
+drake_pfl/systems/compiled.py; about 1.5 us of arithmetic). Until it is taken up (after
 COMPILE_AFTER_CALLS calls of a process's first drag, at once by its later ones), without numba,
 and for a chain with any other joint or one that does not verify, the plant evaluates the drag
 itself: its Jacobians on a private context (slower: docs/performance.md; the same tau to round-off,

@@ -16,6 +16,7 @@ from drake_pfl.studies.plotting import (
     plot_estimation_error,
     plot_joint_angles,
     plot_poles,
+    plot_thrusts,
     plot_wrench,
 )
 from drake_pfl.studies.reproduce.report import report_html
@@ -110,6 +111,25 @@ def test_estimation_error_figure(short_runs, tmp_path):
     legend = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
     assert legend == [f"$\\dot q_{{{i}}}$" for i in range(1, 6)]  # rates, not q1-q5
     assert fig.axes[1].get_ylim()[0] == 0.0  # an RMS: lines, not a solid block of noise
+
+
+def test_thrusts_figure_shows_the_thrusters_reach_and_says_where_the_command_goes(short_runs, tmp_path):
+    run = simulate(scenario=load_scenario("case_a_thrusters"), t_final=0.3)
+    fig = plot_thrusts(run, tmp_path / "f.png")
+    assert written(tmp_path / "f.png")
+    assert [y for _, y in labels(fig)] == ["thrust [N]", "force [N]", "torque [N m]"]
+    rec = run.thrusters
+    thrust_lines = [line for line in fig.axes[0].get_lines() if line.get_linestyle() == "-"]
+    assert len(thrust_lines) == rec.config.count
+    # The simulation gains command far beyond the thrusters' reach: the force axis is scaled to
+    # what they make, and the figure says where the command goes.
+    force_ax = fig.axes[1]
+    lo, hi = force_ax.get_ylim()
+    assert np.abs(run.u[:, :2]).max() > 3 * max(abs(lo), abs(hi))
+    assert max(abs(lo), abs(hi)) >= np.abs(rec.u_realized[:, :2]).max()
+    assert any("commanded beyond the axes" in t.get_text() for t in force_ax.texts)
+    with pytest.raises(ValueError, match="no thrusters"):
+        plot_thrusts(short_runs["pfl_c"], tmp_path / "g.png")
 
 
 def test_moving_rms_of_a_constant_and_of_a_sine():

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from drake_pfl.checks import ConfigError
 from drake_pfl.io import current_umask, fsync_dir, fsync_tree, replace_dir, save_npz, write_json, write_text
-from drake_pfl.studies.plotting import plot_estimation_error, plot_joint_angles, plot_wrench
+from drake_pfl.studies.plotting import plot_estimation_error, plot_joint_angles, plot_thrusts, plot_wrench
 
 MANIFEST = "manifest.json"
 MANIFEST_KIND = "drake-pfl run"
@@ -171,6 +171,8 @@ def write_run(result, out, *, meshcat=None) -> dict:
         save_npz(tmp / "trajectory.npz", **arrays)
         not_drawn = {}
         figures = [(plot_joint_angles, "joint_angles.png"), (plot_wrench, "wrench.png")]
+        if result.thrusters is not None:
+            figures.append((plot_thrusts, "thrusts.png"))
         if result.estimation is not None:
             figures.append((plot_estimation_error, "estimation_error.png"))
             e = result.estimation

@@ -147,6 +147,65 @@ def plot_wrench(result, path, *, title=None):
     return _save(fig, path)
 
 
+@_styled
+def plot_thrusts(result, path, *, title=None):
+    """A thruster run (actuation: thrusters): each thruster's thrust (solid, after the motor lag
+    and the limits) and its command (dotted, the same colour) between the limits (grey dashed);
+    below, the wrench the thrusts make (u_realized, solid) against the commanded one (dotted),
+    forces and torque apart."""
+    rec = result.thrusters
+    if rec is None:
+        raise ValueError("plot_thrusts: the run has no thrusters (actuation: thrusters)")
+    components = result.scenario.mechanism.wrench_components
+    forces = [i for i, c in enumerate(components) if c != "tz"]
+    torques = [i for i, c in enumerate(components) if c == "tz"]
+    rows = [(forces, "force", "N")] + ([(torques, "torque", "N m")] if torques else [])
+    fig, axes = _subplots(
+        1 + len(rows), 1, sharex=True, squeeze=False, figsize=(FIGURE_WIDTH, 2.4 * (1 + len(rows)) + 0.6)
+    )
+    axes = axes[:, 0]
+    ax = axes[0]
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i in range(rec.config.count):
+        color = colors[i % len(colors)]
+        ax.plot(result.t, rec.thrust[:, i], color=color, label=f"thruster {i + 1}")
+        ax.plot(result.t, rec.thrust_command[:, i], color=color, linestyle=":", linewidth=1.0)
+    for limit in (rec.config.min_thrust, rec.config.max_thrust):
+        ax.axhline(limit, color="0.5", linestyle="--", linewidth=0.8)
+    ensure_min_span(ax, MIN_SPAN["N"])
+    ax.set_ylabel("thrust [N]")
+    ax.legend(loc="upper right", ncol=min(rec.config.count, 4), title="solid: thrust, dotted: command")
+    for ax, (indices, kind, unit) in zip(axes[1:], rows):
+        for i in indices:
+            color = colors[i % len(colors)]
+            label = WRENCH_LABELS[components[i]]
+            ax.plot(result.t, rec.u_realized[:, i], color=color, label=f"{label} realized")
+            ax.plot(result.t, result.u[:, i], color=color, linestyle=":", linewidth=1.0, label=f"{label} commanded")
+        realized, commanded = rec.u_realized[:, indices], result.u[:, indices]
+        reach = np.nanmax(np.abs(realized)) if np.isfinite(realized).any() else 0.0
+        beyond = np.nanmax(np.abs(commanded)) if np.isfinite(commanded).any() else 0.0
+        if beyond > 3.0 * reach > 0.0:  # the thrusters' reach, with the command beyond the axes
+            _finite_limits(ax, realized)
+            ax.text(
+                0.01,
+                0.04,
+                f"commanded beyond the axes (to {beyond:.4g} {unit}: wrench.png)",
+                transform=ax.transAxes,
+                fontsize="small",
+            )
+        else:
+            _finite_limits(ax, realized, commanded)
+        ensure_min_span(ax, MIN_SPAN[unit])
+        ax.set_ylabel(f"{kind} [{unit}]")
+        ax.legend(loc="upper right", ncol=2)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(title or _title(result), loc="left")
+    _shade_wind(result, axes)
+    return _save(fig, path)
+
+
 def moving_rms(t, x, window):
     """The RMS of each column of `x` over the trailing `window` seconds, at the samples `t`."""
     x = np.asarray(x, dtype=float)

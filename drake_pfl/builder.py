@@ -91,8 +91,8 @@ class PlantBlock:
 class ActuationBlock:
     wrench: InputPort | None  # u in the yaw-free cable frame C (None: the thrusters fed by a mixer)
     spatial_forces: OutputPort
-    # Thrusters only: the state whose yaw the platform's allocation reads, the outputs to
-    # export (THRUSTER_OUTPUTS), and with a mixer the held thrust commands' input.
+    # Thrusters only: the state whose yaw the block's own allocation reads (None with a mixer),
+    # the outputs to export (THRUSTER_OUTPUTS), and with a mixer the held thrust commands' input.
     state: InputPort | None = None
     outputs: dict = dataclasses.field(default_factory=dict)
     thrust_command: InputPort | None = None

@@ -621,11 +621,24 @@ def _warm_up_terms():
     return (x, u, chain, g_W, forces, 1.0, *links, np.zeros((nv, nv)), np.zeros(nv))
 
 
+def _compile(key, function, warm_up, *, what, fallback, helpers=(), linked=None):
+    """`compiled.compiled` into this module's cache; `linked`: {name: the getter of a compiled
+    kernel of this module that `function` calls under that name}. None when numba is off or not
+    installed, or when a linked kernel is None."""
+    kernels = {}
+    for name, getter in (linked or {}).items():
+        kernels[name] = getter()
+        if kernels[name] is None:
+            return None
+    return compiled.compiled(
+        _COMPILED, key, function, warm_up, what=what, fallback=fallback, helpers=helpers, linked=kernels
+    )
+
+
 def compiled_chain_terms():
     """`_chain_terms` compiled by numba (cached on disk), which the compiled kernels below call,
     or None when numba is not installed or DRAKE_PFL_NO_NUMBA is set."""
-    return compiled.compiled(
-        _COMPILED,
+    return _compile(
         "terms",
         _chain_terms,
         _warm_up_terms,
@@ -638,18 +651,14 @@ def compiled_chain_terms():
 def compiled_model_kernel():
     """`_model_kernel` compiled by numba (cached on disk), or None when numba is not installed or
     DRAKE_PFL_NO_NUMBA is set (then the estimator stays on its model diagram)."""
-    terms = compiled_chain_terms()
-    if terms is None:
-        return None
-    return compiled.compiled(
-        _COMPILED,
+    return _compile(
         "model",
         _model_kernel,
         _warm_up_model,
         what="StateEstimator: the compiled chain model",
         fallback="the model diagram",
         helpers=_HELPERS,
-        linked={"_chain_terms": terms},
+        linked={"_chain_terms": compiled_chain_terms},
     )
 
 
@@ -662,17 +671,13 @@ def _warm_up_mass_bias():
 def compiled_mass_bias_kernel():
     """`_mass_bias_kernel` compiled by numba (cached on disk), or None (then the controller stays
     on the plant's CalcMassMatrix and inverse dynamics)."""
-    terms = compiled_chain_terms()
-    if terms is None:
-        return None
-    return compiled.compiled(
-        _COMPILED,
+    return _compile(
         "mass_bias",
         _mass_bias_kernel,
         _warm_up_mass_bias,
         what="PflController: the compiled chain model",
         fallback="the plant's CalcMassMatrix and inverse dynamics",
-        linked={"_chain_terms": terms},
+        linked={"_chain_terms": compiled_chain_terms},
     )
 
 
@@ -684,17 +689,13 @@ def _warm_up_basis():
 def compiled_basis_kernel():
     """`_basis_kernel` compiled by numba (cached on disk), calling the compiled `_model_kernel`,
     or None (then the Jacobians stay on the AutoDiffXd model diagram)."""
-    model = compiled_model_kernel()
-    if model is None:
-        return None
-    return compiled.compiled(
-        _COMPILED,
+    return _compile(
         "basis",
         _basis_kernel,
         _warm_up_basis,
         what="StateEstimator: the compiled Jacobian basis",
         fallback="the AutoDiffXd model diagram",
-        linked={"_model_kernel": model},
+        linked={"_model_kernel": compiled_model_kernel},
     )
 
 
@@ -713,8 +714,7 @@ def loaded_drag_kernel():
 def compiled_drag_kernel():
     """`drag_kernel` compiled by numba (cached on disk), or None when numba is not installed or
     DRAKE_PFL_NO_NUMBA is set (then the drag stays on the plant's Jacobians)."""
-    return compiled.compiled(
-        _COMPILED,
+    return _compile(
         "drag",
         drag_kernel,
         _warm_up_drag,

@@ -539,7 +539,7 @@ def thruster_claims(ctx):
     last = r.t >= r.t[-1] - 5.0
     worst = np.abs(r.q[last]).max()
     rt = [np.nan if x is None else x for x in summary["response_time_s"]]
-    figures = _run_files(ctx.name, "pfl_c", "joint_angles.png", "wrench.png", "summary.json")
+    figures = _run_files(ctx.name, "pfl_c", "joint_angles.png", "wrench.png", "thrusts.png", "summary.json")
     return [
         row(
             ctx.name,

@@ -13,8 +13,9 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               thruster loop without the motor lag (time_constant 0): what its states cost.
               In the loop the controller's update allocates (its mixer, `PflController(...,
               thrusters=)`). Then the floor, without a controller (half the duration): the
-              ideal actuation, the thrusters' C++ primitives alone, the thruster block as the
-              loop uses it (fed held commands) and the block with its own allocation system.
+              ideal actuation, the thruster motors as the loop adds them (AddThrusterMotors:
+              motor lag, limits, rotors, fed held commands) and the `thrusters` block with its
+              own allocation system and hold (MakeThrusters(period=)).
               (`simulate` logs the thrust and the command only; `u_realized` is computed from
               them after the run, `realized_wrench`.)
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
@@ -129,24 +130,17 @@ def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, 
 def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
     """CPU seconds (best of `repeats`) of the plant with its actuation fed a constant command
     through a C++ ZeroOrderHold at 1 kHz, no controller: the ideal actuation (a Propeller of
-    u's components), the thrusters' C++ primitives alone (hold, motor lag, limits, the four
-    rotors' Propeller), the thruster block as the closed loop uses it (MakeThrusters with
-    command_input: the held commands come from the controller's mixer, here a constant; with
-    no u_realized) and the block with its own allocation system
-    (MakeThrusters with period: the allocation fed the plant's state, then a ZeroOrderHold).
+    u's components), the thruster motors as the closed loop adds them (AddThrusterMotors: motor
+    lag, limits, the four rotors' Propeller; the held commands come from the controller's mixer,
+    here a constant) and the `thrusters` block with its own allocation system (MakeThrusters
+    with period: the allocation fed the plant's state, then a ZeroOrderHold).
     Case A's integrator and initial state."""
-    from pydrake.multibody.plant import Propeller
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import (
-        ConstantVectorSource,
-        FirstOrderLowPassFilter,
-        Saturation,
-        ZeroOrderHold,
-    )
+    from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
     from drake_pfl.builder import AddPlant, AddPlatformActuation
-    from drake_pfl.systems.thrusters import MakeThrusters, propeller_infos
+    from drake_pfl.systems.thrusters import AddThrusterMotors, MakeThrusters
 
     scenario = load_scenario("case_a_thrusters")
     config, period = scenario.thrusters, 1.0 / scenario.controller.rate_hz
@@ -164,21 +158,11 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
             actuation = AddPlatformActuation(builder, plant, scenario.mechanism)
             builder.Connect(held(builder, [1.0, 2.0, 0.1]), actuation.wrench)
             forces = actuation.spatial_forces
-        elif kind == "thruster primitives":
-            n = config.count
-            lag = builder.AddSystem(FirstOrderLowPassFilter(config.time_constant, n))
-            limits = builder.AddSystem(Saturation(np.full(n, config.min_thrust), np.full(n, config.max_thrust)))
-            rotors = builder.AddSystem(Propeller(propeller_infos(plant, config)))
-            builder.Connect(held(builder, np.full(n, 5.0)), lag.get_input_port())
-            builder.Connect(lag.get_output_port(), limits.get_input_port())
-            builder.Connect(limits.get_output_port(), rotors.get_command_input_port())
-            builder.Connect(plant.get_body_poses_output_port(), rotors.get_body_poses_input_port())
-            forces = rotors.get_spatial_forces_output_port()
-        elif kind == "thruster block (mixer's)":
-            thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, command_input=True))
-            builder.Connect(held(builder, np.full(config.count, 5.0)), thrusters.GetInputPort("thrust_command"))
-            builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
-            forces = thrusters.GetOutputPort("spatial_forces")
+        elif kind == "thruster motors (the loop's)":
+            motors = AddThrusterMotors(builder, plant, config)
+            builder.Connect(held(builder, np.full(config.count, 5.0)), motors.thrust_command)
+            builder.Connect(plant.get_body_poses_output_port(), motors.body_poses)
+            forces = motors.spatial_forces
         else:
             thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, config, period=period))
             builder.Connect(held(builder, [1.0, 2.0, 0.1]), thrusters.GetInputPort("wrench"))
@@ -196,7 +180,7 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
         )
         return simulator
 
-    kinds = ("ideal actuation", "thruster primitives", "thruster block (mixer's)", "block + own allocation")
+    kinds = ("ideal actuation", "thruster motors (the loop's)", "block + own allocation")
     best = dict.fromkeys(kinds, np.inf)
     for _ in range(repeats):
         for kind in kinds:
@@ -244,7 +228,7 @@ def main(argv=None) -> None:
         for kind, cpu in floor.items():
             extra = 1e6 * (cpu - ideal_floor) / (args.duration / 2 * 1000)
             print(
-                f"  {kind:26s} {cpu:6.2f} s  {cpu / ideal_floor:5.2f} x the ideal actuation "
+                f"  {kind:28s} {cpu:6.2f} s  {cpu / ideal_floor:5.2f} x the ideal actuation "
                 f"({extra:+.1f} us per sample)"
             )
     print("\nper call [us], best of 5 rounds:")

@@ -12,7 +12,9 @@ its ports. The sampled closed loop:
 
 With the thrusters (actuation: thrusters) the sampled controller's update also allocates u to
 the thrusters (the flight controller's mixer) and holds their commands:
-    pfl_controller ─► thrust_command ─► thrusters (motor lag, limits, one Propeller each) ─► plant
+    pfl_controller ─► thrust_command ─► motor_lag ─► thrust_limits ─► propellers ─► plant
+(C++ primitives added straight into this diagram; the continuous loop keeps the `thrusters` block,
+whose own thrust_allocation system allocates for `Linearize`).
 
 Exported ports (by name; what a caller may use):
 - outputs `state` (the true plant's (q, v)), `wrench` (u as commanded to the actuation: held in
@@ -68,7 +70,7 @@ from drake_pfl.systems.pfl_controller import CONTROLLER_MODES, PflController
 from drake_pfl.systems.platform_actuation import MakePlatformActuation, propeller_infos
 from drake_pfl.systems.sensors import Channel, add_imus
 from drake_pfl.systems.state_estimator import StateEstimator
-from drake_pfl.systems.thrusters import MakeThrusters
+from drake_pfl.systems.thrusters import AddThrusterMotors, MakeThrusters
 from drake_pfl.systems.wind import AerodynamicDrag, MakeWindSource, WindConfig
 
 LOOPS = ("sampled", "continuous", "open")
@@ -156,19 +158,22 @@ def AddThrusterActuation(
     builder: DiagramBuilder, plant: MultibodyPlant, scenario: Scenario, *, mixer: bool = False
 ) -> ActuationBlock:
     """The platform's thrusters (docs/thrusters.md): allocation of u at the yaw of `state`, motor
-    lag, thrust limits, one Drake Propeller per rotor. With `mixer`, the allocation is the
-    sampled controller's (AddPflController mixer=): the block takes the held commands at its
-    `thrust_command` input, has only C++ systems, and no `wrench` or `state` input and no
+    lag, thrust limits, one Drake Propeller per rotor, as the `thrusters` block (MakeThrusters).
+    With `mixer`, the allocation is the sampled controller's (AddPflController mixer=): only the
+    motor lag, limits and rotors are added, straight into this diagram (AddThrusterMotors: C++
+    systems), fed at `thrust_command` by the held commands; no `wrench` or `state` input and no
     `thrust_command` or `u_realized` output (`thrusters.realized_wrench` of the logs)."""
-    thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, scenario.thrusters, command_input=mixer))
+    if mixer:
+        motors = AddThrusterMotors(builder, plant, scenario.thrusters)
+        builder.Connect(plant.get_body_poses_output_port(), motors.body_poses)
+        return ActuationBlock(None, motors.spatial_forces, None, {"thrust": motors.thrust}, motors.thrust_command)
+    thrusters = builder.AddSystem(MakeThrusters(plant, scenario.mechanism, scenario.thrusters))
     builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
-    outputs = {name: thrusters.GetOutputPort(name) for name in THRUSTER_OUTPUTS if thrusters.HasOutputPort(name)}
     return ActuationBlock(
-        None if mixer else thrusters.GetInputPort("wrench"),
+        thrusters.GetInputPort("wrench"),
         thrusters.GetOutputPort("spatial_forces"),
-        None if mixer else thrusters.GetInputPort("state"),
-        outputs,
-        thrusters.GetInputPort("thrust_command") if mixer else None,
+        thrusters.GetInputPort("state"),
+        {name: thrusters.GetOutputPort(name) for name in THRUSTER_OUTPUTS},
     )
 
 

@@ -30,6 +30,7 @@ from drake_pfl.systems.meshcat_overlay import MeshcatOverlay
 from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
 from drake_pfl.systems.platform_actuation import MakePlatformActuation
 from drake_pfl.systems.thrusters import (
+    AddThrusterMotors,
     AddThrusters,
     MakeThrusters,
     ThrustAllocation,
@@ -548,9 +549,9 @@ def test_closed_loop_with_ideal_thrusters_equals_the_ideal_loop():
 
 def _sampled_thruster_loop(config, *, mixer: bool, t_final: float):
     """case A on `config`, the controller at 1 kHz: its own mixer and hold feeding
-    MakeThrusters(command_input=True), or unheld feeding MakeThrusters(period=) (the block's
-    own allocation system and ZeroOrderHold). Returns the states and the held thrust commands
-    at the samples, and the loop's two allocations (for their compiled-kernel state)."""
+    AddThrusterMotors (as the builder wires it), or unheld feeding MakeThrusters(period=) (the
+    block's own allocation system and ZeroOrderHold). Returns the states and the held thrust
+    commands at the samples, and the loop's two allocations (for their compiled-kernel state)."""
     from pydrake.systems.primitives import LogVectorOutput
 
     period = 1e-3
@@ -567,20 +568,22 @@ def _sampled_thruster_loop(config, *, mixer: bool, t_final: float):
     reference = builder.AddSystem(ConstantVectorSource(np.zeros(10)))
     builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    block = builder.AddSystem(
-        MakeThrusters(plant, MECHANISM, config, command_input=mixer, period=None if mixer else period)
-    )
-    builder.Connect(plant.get_body_poses_output_port(), block.GetInputPort("body_poses"))
     if mixer:
+        motors = AddThrusterMotors(builder, plant, config)
+        builder.Connect(plant.get_body_poses_output_port(), motors.body_poses)
         command = controller.get_thrust_command_output_port()
-        builder.Connect(command, block.GetInputPort("thrust_command"))
+        builder.Connect(command, motors.thrust_command)
         allocation = controller.get_thrust_allocation()
+        spatial_forces = motors.spatial_forces
     else:
+        block = builder.AddSystem(MakeThrusters(plant, MECHANISM, config, period=period))
+        builder.Connect(plant.get_body_poses_output_port(), block.GetInputPort("body_poses"))
         builder.Connect(controller.get_wrench_output_port(), block.GetInputPort("wrench"))
         builder.Connect(plant.get_state_output_port(), block.GetInputPort("state"))
         command = block.GetOutputPort("thrust_command")
         allocation = block.GetSubsystemByName("thrust_allocation")
-    builder.Connect(block.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+        spatial_forces = block.GetOutputPort("spatial_forces")
+    builder.Connect(spatial_forces, plant.get_applied_spatial_force_input_port())
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, publish_period=period)
     command_log = LogVectorOutput(command, builder, publish_period=period)
     diagram = builder.Build()
@@ -613,11 +616,9 @@ def test_the_controllers_mixer_gives_the_loop_of_the_blocks_own_allocation_and_h
     assert np.abs(x_mixer[-1, :5] - CASE_A).max() > 0.05  # the loop moved
 
 
-def test_the_mixer_needs_a_period_and_the_command_input_no_hold():
+def test_the_mixer_needs_a_period():
     with pytest.raises(ValueError, match="thrusters .*need a period"):
         PflController(MECHANISM.name, PflControllerParams(), thrusters=four_thrusters())
-    with pytest.raises(ValueError, match="command_input .*give no period"):
-        MakeThrusters(_finalized_plant(), MECHANISM, four_thrusters(), command_input=True, period=1e-3)
     controller = PflController(MECHANISM.name, PflControllerParams(), period=1e-3)
     assert controller.get_thrust_command_output_port() is None and controller.get_thrust_allocation() is None
 
@@ -672,14 +673,30 @@ def test_with_an_estimator_and_thrusters_the_ekf_reads_the_controllers_held_wren
         previous = held.copy()
 
 
-def test_the_command_input_block_has_only_cpp_systems_and_its_ports():
-    block = MakeThrusters(_finalized_plant(), MECHANISM, four_thrusters(), command_input=True)
-    inputs = {block.get_input_port(i).get_name() for i in range(block.num_input_ports())}
-    outputs = {block.get_output_port(i).get_name() for i in range(block.num_output_ports())}
-    assert inputs == {"thrust_command", "body_poses"}
-    assert outputs == {"spatial_forces", "thrust"}
-    names = {system.get_name() for system in block.GetSystems()}
-    assert names == {"motor_lag", "thrust_limits", "propellers"}
+@pytest.mark.parametrize("time_constant", [0.05, 0.0])
+def test_the_thruster_motors_are_cpp_primitives_fed_at_the_lag_or_without_one_at_the_limits(time_constant):
+    """AddThrusterMotors adds the motor lag (none at time constant 0), the limits and the rotors,
+    C++ systems all, to the caller's builder; the commands go in at the first of them."""
+    from pydrake.systems.primitives import FirstOrderLowPassFilter, Saturation
+
+    config = dataclasses.replace(four_thrusters(), time_constant=time_constant)
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", MultibodyPlant(time_step=0.0))
+    add_mechanism(plant, MECHANISM)
+    plant.Finalize()
+    motors = AddThrusterMotors(builder, plant, config)
+    diagram = builder.Build()
+    systems = {system.get_name(): system for system in diagram.GetSystems()}
+    expected = {"plant", "thrust_limits", "propellers"} | ({"motor_lag"} if time_constant else set())
+    assert set(systems) == expected
+    assert isinstance(systems["thrust_limits"], Saturation)
+    first = systems["motor_lag" if time_constant else "thrust_limits"]
+    assert motors.thrust_command.get_system() is first
+    if time_constant:
+        assert isinstance(first, FirstOrderLowPassFilter)
+    assert motors.thrust.get_system() is systems["thrust_limits"]
+    assert motors.body_poses.get_system() is systems["propellers"]
+    assert motors.thrust_command.size() == motors.thrust.size() == config.count
 
 
 def test_the_sampled_station_feeds_the_thrusters_from_the_controllers_mixer():
@@ -690,8 +707,12 @@ def test_the_sampled_station_feeds_the_thrusters_from_the_controllers_mixer():
     station = MakeSuspendedPlatformDiagram(scenario)
     controller = station.GetSubsystemByName(CONTROLLER)
     assert controller.get_thrust_allocation() is not None
-    thrusters_block = station.GetSubsystemByName(thrusters.THRUSTERS)
-    assert not thrusters_block.HasInputPort("wrench")
+    # The motors straight in the station, fed by the controller's held commands; no block.
+    assert not station.HasSubsystemNamed(thrusters.THRUSTERS)
+    lag = station.GetSubsystemByName("motor_lag")
+    assert station.GetSubsystemByName("thrust_limits") and station.GetSubsystemByName("propellers")
+    assert station.GetSubsystemByName(CONTROLLER).get_thrust_command_output_port() is not None
+    assert lag.get_input_port().size() == scenario.thrusters.count
     # The continuous loop (Linearize) keeps the block's own allocation.
     continuous = MakeSuspendedPlatformDiagram(scenario, loop="continuous")
     assert continuous.GetSubsystemByName(thrusters.THRUSTERS).HasInputPort("wrench")

@@ -11,7 +11,7 @@ thrust is horizontal and tangential. This module replaces the ideal actuation
 
 In the sampled closed loop the allocation runs in the flight controller's update instead
 (`PflController(..., thrusters=)`, its mixer, calling `ThrustAllocation.CalcThrustCommand`), and
-the block takes the held commands (`MakeThrusters(..., command_input=True)`: C++ systems only).
+the loop adds only what follows it (`AddThrusterMotors`: C++ systems only).
 
 Geometry (platform frame P, the body frame of the URDF body `platform`): thruster i sits at
 p_i = r [cos a_i, sin a_i, 0] (arm angle a_i from x_P towards y_P). Its thrust axis starts
@@ -53,7 +53,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import Propeller, PropellerInfo
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
-from pydrake.systems.framework import DiagramBuilder, LeafSystem_, OutputPort
+from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem_, OutputPort
 from pydrake.systems.primitives import (
     FirstOrderLowPassFilter,
     Saturation,
@@ -835,70 +835,80 @@ def propeller_infos(plant, config: ThrustersConfig) -> list[PropellerInfo]:
     return infos
 
 
-def MakeThrusters(
-    plant, mechanism, config: ThrustersConfig, *, period: float | None = None, command_input: bool = False
-):
-    """A Diagram named `thrusters`: input ports `wrench` (u, frame C), `state` (of the plant
-    the controller acts on), `body_poses` (the simulated plant's); output ports
-    `spatial_forces`, `thrust`, `thrust_command` and `u_realized` (electrical power and
-    energy: `electrical_power`, `electrical_energy` of the logged thrust). With
-    `period`, the thrust commands are held (ZeroOrderHold) at that period: the allocation
-    runs at the flight controller's rate instead of continuously, and `thrust_command` is the held
-    command.
+@dataclasses.dataclass(frozen=True)
+class ThrusterMotorPorts:
+    """The thrusters' motors and rotors as `AddThrusterMotors` added them to a builder."""
 
-    With `command_input`, the block does not allocate: its input `thrust_command` takes the
-    commands another system allocated and holds, the flight controller's mixer
-    (`PflController(..., period=, thrusters=)`: the allocation in the controller's own sample,
-    one Python update per sample instead of two systems). It then has only C++ systems, and no
-    `wrench` or `state` input and no `thrust_command` or `u_realized` output (`realized_wrench`
-    gives u_realized of logged samples; `simulate` records it)."""
+    thrust_command: InputPort  # [N] the held commands (the motor lag's input, or the limits' without a lag)
+    thrust: OutputPort  # [N] per thruster, after lag and limits
+    spatial_forces: OutputPort  # the rotors' forces and torques, for the plant's applied_spatial_force input
+    body_poses: InputPort  # the rotors' (Propeller's) body poses input
+
+
+def AddThrusterMotors(builder: DiagramBuilder, plant, config: ThrustersConfig) -> ThrusterMotorPorts:
+    """Adds what follows the allocation, all Drake C++ primitives, to `builder`: the motor lag
+    (`motor_lag`, a FirstOrderLowPassFilter, unless time_constant is 0), the thrust limits
+    (`thrust_limits`, Saturation) and the rotors (`propellers`, one Propeller with a PropellerInfo
+    per thruster on `plant`'s platform body). The caller feeds `thrust_command` held commands
+    and connects `body_poses` and `spatial_forces`.
+
+    The sampled closed loop adds them straight into its diagram, fed by the controller's mixer
+    (`PflController(..., thrusters=)`), rather than as a nested block: the motor lag's states
+    then sit one diagram level higher, which the integrator reaches faster at every stage
+    (docs/performance.md)."""
     config.check(Checker("thrusters config"))
-    if command_input and period is not None:
-        raise ValueError("MakeThrusters: with command_input the commands come held; give no period")
     N = config.count
-    builder = DiagramBuilder()
-    if command_input:
-        allocation = None
-        command = None  # the exported input `thrust_command`, fed to the first system below
-    else:
-        allocation = builder.AddNamedSystem("thrust_allocation", ThrustAllocation(mechanism.name, config))
-        builder.ExportInput(allocation.get_wrench_input_port(), "wrench")
-        builder.ExportInput(allocation.get_state_input_port(), "state")
-        command = allocation.get_thrust_command_output_port()
-    if period is not None:
-        hold = builder.AddNamedSystem("thrust_command_hold", ZeroOrderHold(period, N))
-        builder.Connect(command, hold.get_input_port())
-        command = hold.get_output_port()
-
-    # The command as the motors receive it: held with `period` (at t_k a logger still sees sample
-    # k-1's command, as the allocation computed it in the updates of t_k-1; evaluating the
-    # allocation in a publish at t_k instead would see the inputs before that instant's
-    # unrestricted updates, e.g. the sensors' noise, not the ones the hold sampled).
-    def feed(input_port):
-        if command is None:
-            builder.ExportInput(input_port, "thrust_command")
-        else:
-            builder.Connect(command, input_port)
-
-    if command is not None:
-        builder.ExportOutput(command, "thrust_command")
-    if config.has_motor_lag():
-        lag = builder.AddNamedSystem("motor_lag", FirstOrderLowPassFilter(config.time_constant, N))
-        feed(lag.get_input_port())
-        command = lag.get_output_port()
     limits = builder.AddNamedSystem(
         "thrust_limits", Saturation(np.full(N, config.min_thrust), np.full(N, config.max_thrust))
     )
-    feed(limits.get_input_port())
-    thrust = limits.get_output_port()
+    command = limits.get_input_port()
+    if config.has_motor_lag():
+        lag = builder.AddNamedSystem("motor_lag", FirstOrderLowPassFilter(config.time_constant, N))
+        builder.Connect(lag.get_output_port(), limits.get_input_port())
+        command = lag.get_input_port()
     propellers = builder.AddNamedSystem("propellers", Propeller(propeller_infos(plant, config)))
-    builder.Connect(thrust, propellers.get_command_input_port())
-    builder.ExportInput(propellers.get_body_poses_input_port(), "body_poses")
-    builder.ExportOutput(propellers.get_spatial_forces_output_port(), "spatial_forces")
-    builder.ExportOutput(thrust, "thrust")
-    if allocation is not None:
-        builder.Connect(thrust, allocation.get_thrust_input_port())
-        builder.ExportOutput(allocation.get_u_realized_output_port(), "u_realized")
+    builder.Connect(limits.get_output_port(), propellers.get_command_input_port())
+    return ThrusterMotorPorts(
+        thrust_command=command,
+        thrust=limits.get_output_port(),
+        spatial_forces=propellers.get_spatial_forces_output_port(),
+        body_poses=propellers.get_body_poses_input_port(),
+    )
+
+
+def MakeThrusters(plant, mechanism, config: ThrustersConfig, *, period: float | None = None):
+    """A Diagram named `thrusters` that allocates as well: input ports `wrench` (u, frame C),
+    `state` (of the plant the controller acts on), `body_poses` (the simulated plant's); output
+    ports `spatial_forces`, `thrust`, `thrust_command` and `u_realized` (electrical power and
+    energy: `electrical_power`, `electrical_energy` of the logged thrust). It is
+    `thrust_allocation` (ThrustAllocation) in front of `AddThrusterMotors`. With `period`, the
+    thrust commands are held (ZeroOrderHold) at that period: the allocation runs at the flight
+    controller's rate instead of continuously, and `thrust_command` is the held command.
+
+    The builder's continuous loop (`Linearize`) uses this block; its sampled loop allocates in
+    the controller's update instead and adds `AddThrusterMotors` alone."""
+    config.check(Checker("thrusters config"))
+    builder = DiagramBuilder()
+    allocation = builder.AddNamedSystem("thrust_allocation", ThrustAllocation(mechanism.name, config))
+    builder.ExportInput(allocation.get_wrench_input_port(), "wrench")
+    builder.ExportInput(allocation.get_state_input_port(), "state")
+    command = allocation.get_thrust_command_output_port()
+    if period is not None:
+        # The command as the motors receive it: held with `period` (at t_k a logger still sees
+        # sample k-1's command, as the allocation computed it in the updates of t_k-1; evaluating
+        # the allocation in a publish at t_k instead would see the inputs before that instant's
+        # unrestricted updates, e.g. the sensors' noise, not the ones the hold sampled).
+        hold = builder.AddNamedSystem("thrust_command_hold", ZeroOrderHold(period, config.count))
+        builder.Connect(command, hold.get_input_port())
+        command = hold.get_output_port()
+    motors = AddThrusterMotors(builder, plant, config)
+    builder.Connect(command, motors.thrust_command)
+    builder.Connect(motors.thrust, allocation.get_thrust_input_port())
+    builder.ExportInput(motors.body_poses, "body_poses")
+    builder.ExportOutput(motors.spatial_forces, "spatial_forces")
+    builder.ExportOutput(motors.thrust, "thrust")
+    builder.ExportOutput(command, "thrust_command")
+    builder.ExportOutput(allocation.get_u_realized_output_port(), "u_realized")
     diagram = builder.Build()
     diagram.set_name(THRUSTERS)
     return diagram

@@ -109,6 +109,31 @@ def test_logs_hold_state_wrench_and_reference_at_the_controller_rate(diagrams_di
         np.testing.assert_allclose(r.u[k], controller.CalcWrench(x, r.x_ref[k]), rtol=1e-12)
 
 
+def test_one_logger_per_publish_period_and_each_output_in_its_rows(diagrams_dir):
+    """build_run logs the outputs of one period side by side through one logger (each logger is
+    a publish event visited at every step); each output's rows of that log are its own values."""
+    from pydrake.systems.primitives import VectorLogSink
+
+    from drake_pfl.studies.simulate import COVARIANCE_LOG_PERIOD, build_run
+
+    s = load_scenario(diagrams_dir / "case_a_thrusters.yaml")
+    s.feedback = "estimated"
+    r = build_run(s)
+    sinks = [system for system in r.root.GetSystems() if isinstance(system, VectorLogSink)]
+    assert sorted(sink.get_input_port().size() for sink in sinks) == [10 + 3 + 10 + 4 + 4, 100]
+    assert set(r.logged) == {"state", "wrench", "estimate", "thrust", "thrust_command", "estimator_covariance"}
+    assert r.logged["estimator_covariance"].logger is not r.logged["state"].logger
+    r.simulator.AdvanceTo(0.02)  # ends with the publish of t = 0.02 s, before that instant's updates
+    station_context = r.station.GetMyContextFromRoot(r.context)
+    for name, logged in r.logged.items():
+        t, samples = logged.samples(r.context)
+        assert t[-1] == 0.02 and samples.shape == (len(t), r.station.GetOutputPort(name).size())
+        np.testing.assert_array_equal(samples[-1], r.station.GetOutputPort(name).Eval(station_context))
+        assert np.abs(samples[-1]).max() > 0
+    assert len(r.logged["state"].samples(r.context)[0]) == 21
+    assert len(r.logged["estimator_covariance"].samples(r.context)[0]) == 0.02 / COVARIANCE_LOG_PERIOD + 1
+
+
 def test_large_initial_yaw_turns_the_short_way(diagrams_dir):
     """q3 = 2 pi - 0.2 is 0.2 rad from the set point: the platform must not unwind 6 rad."""
     near = run(diagrams_dir, "case_a", "pfl_c", duration=5.0, initial_state=JointState(q=[0.1, 0.2, -0.2, -0.1, -0.2]))

@@ -1,7 +1,7 @@
 """Simulating a scenario's closed loop and summarizing the run.
 
 `simulate` is three named steps: `build_run` (the scenario's diagram from the one builder, with
-loggers around it, and its context), `advance` (Drake's Simulator with the scenario's
+a logger per publish period around it, and its context), `advance` (Drake's Simulator with the scenario's
 SimulatorConfig, watched at every controller sample and at the end), and `collect` (the logs,
 realigned to the samples). A run ends in one of the `OUTCOMES`; anything else that goes wrong
 (a programming error) is raised, never reported as a divergence.
@@ -15,7 +15,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.scenario import Scenario
@@ -177,6 +177,20 @@ class EstimatorFailure(RuntimeError):
     """Raised by the run's watch when the estimate stops being finite."""
 
 
+@dataclasses.dataclass(frozen=True)
+class Logged:
+    """Where a logged station output's samples are: the logger of its publish period (one for
+    all the outputs logged at that period, through a Multiplexer) and its rows in that log."""
+
+    logger: object  # VectorLogSink
+    rows: slice
+
+    def samples(self, root_context) -> tuple[np.ndarray, np.ndarray]:
+        """The sample times (K,) and the samples (K, size) logged so far."""
+        log = self.logger.FindLog(root_context)
+        return log.sample_times(), log.data()[self.rows].T
+
+
 @dataclasses.dataclass
 class Run:
     """A scenario's diagram with its loggers, simulator and context (from `build_run`)."""
@@ -186,8 +200,34 @@ class Run:
     station: object  # the scenario's diagram (MakeSuspendedPlatformDiagram)
     simulator: Simulator
     context: object
-    loggers: dict
+    logged: dict  # {station output name: Logged}
     meshcat: object | None
+
+
+def _add_loggers(builder, station, logged: dict) -> dict:
+    """Logs the station's outputs {name: publish period}: one logger per period, of the outputs
+    of that period side by side (a Multiplexer), since each logger is a publish event the
+    simulator visits at every step; {name: Logged}."""
+    by_period = {}
+    for name, period in logged.items():
+        by_period.setdefault(period, []).append(name)
+    found = {}
+    for period, names in by_period.items():
+        ports = [station.GetOutputPort(name) for name in names]
+        if len(ports) == 1:
+            logger = LogVectorOutput(ports[0], builder, publish_period=period)
+            logger.set_name(f"{names[0]}_logger")
+        else:
+            mux = builder.AddNamedSystem(f"logged_every_{period:g}_s", Multiplexer([port.size() for port in ports]))
+            for i, port in enumerate(ports):
+                builder.Connect(port, mux.get_input_port(i))
+            logger = LogVectorOutput(mux.get_output_port(), builder, publish_period=period)
+            logger.set_name(f"logger_every_{period:g}_s")
+        start = 0
+        for name, port in zip(names, ports):
+            found[name] = Logged(logger, slice(start, start + port.size()))
+            start += port.size()
+    return found
 
 
 def build_run(scenario: Scenario, meshcat=None) -> Run:
@@ -203,10 +243,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
         logged.update(estimate=period, estimator_covariance=COVARIANCE_LOG_PERIOD)
     if scenario.actuation == "thrusters":
         logged.update(thrust=period, thrust_command=period)  # u_realized: computed from these after the run
-    loggers = {}
-    for name, publish_period in logged.items():
-        loggers[name] = LogVectorOutput(station.GetOutputPort(name), builder, publish_period=publish_period)
-        loggers[name].set_name(f"{name}_logger")
+    logged = _add_loggers(builder, station, logged)
     root = builder.Build()
     root.set_name(f"{scenario.model}_run")
     simulator = Simulator(root)
@@ -224,7 +261,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
     # Seeds every random source (sensor noise, turbulence) from the scenario's random_seed.
     root.SetRandomContext(context, RandomGenerator(scenario.random_seed))
     SetScenarioState(station, station.GetMyMutableContextFromRoot(context), scenario)
-    return Run(scenario, root, station, simulator, context, loggers, meshcat)
+    return Run(scenario, root, station, simulator, context, logged, meshcat)
 
 
 @dataclasses.dataclass
@@ -251,7 +288,7 @@ def advance(run: Run, t_final: float) -> Outcome:
     scenario, simulator, context = run.scenario, run.simulator, run.context
     state_port = run.station.GetOutputPort("state")
     station_context = run.station.GetMyContextFromRoot(context)
-    estimate_port = run.station.GetOutputPort("estimate") if "estimate" in run.loggers else None
+    estimate_port = run.station.GetOutputPort("estimate") if "estimate" in run.logged else None
     n, v_max = scenario.num_joints, scenario.divergence_velocity
     period = 1.0 / scenario.controller.rate_hz
     watch = {"outcome": "completed", "reason": ""}
@@ -370,34 +407,35 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
     n = scenario.num_joints
 
     def log(name):
-        return run.loggers[name].FindLog(context)
+        """The times and samples of `name`'s log."""
+        return run.logged[name].samples(context)
 
     def held(name):
         """A log of a held value (sample k is logged at t_k+1), realigned to samples."""
-        data = log(name).data().T[1:]
+        data = log(name)[1][1:]
         if completed:
             data = np.vstack((data, station.GetOutputPort(name).Eval(station_context)))
         return data
 
-    state = log("state")
+    t, x = log("state")
     u = held("wrench")
-    has_estimator = "estimate" in run.loggers
+    has_estimator = "estimate" in run.logged
     if has_estimator:
         x_hat = held("estimate")
-        covariance_log = log("estimator_covariance")
-        P_t = covariance_log.sample_times()[1:] - 1.0 / scenario.controller.rate_hz
-        P = covariance_log.data().T[1:].reshape(-1, 2 * n, 2 * n)
+        P_t, P = log("estimator_covariance")
+        P_t = P_t[1:] - 1.0 / scenario.controller.rate_hz
+        P = P[1:].reshape(-1, 2 * n, 2 * n)
         skipped = int(station.GetOutputPort("skipped_samples").Eval(station_context)[0])
-    lengths = [len(state.sample_times()), len(u)] + ([len(x_hat)] if has_estimator else [])
-    if "thrust" in run.loggers:
+    lengths = [len(t), len(u)] + ([len(x_hat)] if has_estimator else [])
+    if "thrust" in run.logged:
         thrust_command = held("thrust_command")
         # Without a motor lag the thrust is the held command, limited: logged a sample late too.
-        thrust = log("thrust").data().T if scenario.thrusters.has_motor_lag() else held("thrust")
+        thrust = log("thrust")[1] if scenario.thrusters.has_motor_lag() else held("thrust")
         lengths += [len(thrust_command), len(thrust)]
     m = min(lengths)
-    t, x, u = state.sample_times()[:m], state.data().T[:m], u[:m]
-    if "reference" in run.loggers:
-        x_ref = log("reference").data().T[:m]
+    t, x, u = t[:m], x[:m], u[:m]
+    if "reference" in run.logged:
+        x_ref = log("reference")[1][:m]
     else:
         x_ref = np.tile(scenario.x_ref(), (m, 1))
     if m == 0:
@@ -411,7 +449,7 @@ def collect(run: Run, outcome: Outcome) -> SimulationResult:
             x_hat = np.full((1, 2 * n), np.nan)
     estimation = Estimation(x_hat=x_hat[: len(t)], P_t=P_t, P=P, skipped_samples=skipped) if has_estimator else None
     thrusters = None
-    if "thrust" in run.loggers:
+    if "thrust" in run.logged:
         k = len(t)
         if m == 0:  # nothing logged: the one sample has no thrusts either
             thrust = thrust_command = np.full((1, scenario.thrusters.count), np.nan)

@@ -6,8 +6,10 @@ Every figure of case A (diagrams/case_a.yaml, 30 s) is a wall time and its ratio
 baseline measured in the same run: the plant alone (same URDF, no control, no actuation,
 the scenario's integrator: RK3, error-controlled, max step 1 ms). The configurations are
 run interleaved, `--repeats` rounds, and the best of each is kept, so that a passing load
-spike does not land on one figure only. Printed with the machine (CPU model, cores) and
-its load average before and after: absolute times depend on both, ratios much less.
+spike does not land on one figure only; the targets are judged on those best figures and on the
+median of each round's ratio to that round's own baseline (a slow spell then hits both).
+Printed with the machine (CPU model, cores) and its load average before and after: absolute
+times depend on both, ratios much less.
 
   floors         plant + actuation + a C++ ZeroOrderHold at 1 kHz (fed a constant);
                  the same with a trivial Python LeafSystem at 1 kHz instead of the hold
@@ -476,9 +478,14 @@ def main():
         "closed loop, own hold + monitor": lambda: run(scenario, "own_hold", monitor=True)[0],
     }
     best = {name: np.array([np.inf, np.inf]) for name in configurations}
+    rounds = []  # each round's CPU ratios to that round's plant alone (run minutes apart at most)
     for _ in range(args.repeats):
+        cpu = {}
         for name, measure in configurations.items():
-            best[name] = np.minimum(best[name], measure())
+            figures = measure()
+            best[name] = np.minimum(best[name], figures)
+            cpu[name] = figures[1]
+        rounds.append({name: value / cpu["plant alone (baseline)"] for name, value in cpu.items()})
     baseline = best["plant alone (baseline)"]
     print(f"  {'configuration':44s} {'wall [s]':>8s} {'/ plant':>8s} {'CPU [s]':>8s} {'/ plant':>8s}")
     for name, (wall, cpu) in best.items():
@@ -502,7 +509,14 @@ def main():
         print(f"    {label:15s} {imported:6.2f} {built:6.2f} {first:6.2f}")
     for name in ("closed loop, own hold", "closed loop, simulate()"):
         ratio = best[name][1] / baseline[1]
-        print(f"  target <= 2.0 x the plant alone (CPU): {name}: {ratio:.2f}, {'met' if ratio <= 2.0 else 'NOT met'}")
+        per_round = [r[name] for r in rounds]
+        median = float(np.median(per_round))
+        print(
+            f"  target <= 2.0 x the plant alone (CPU): {name}: best of each {ratio:.2f}, "
+            f"{'met' if ratio <= 2.0 else 'NOT met'}; the median of the rounds' ratios {median:.2f} "
+            f"(range {min(per_round):.2f}-{max(per_round):.2f} over {len(per_round)}), "
+            f"{'met' if median <= 2.0 else 'NOT met'}"
+        )
 
     print(f"max_step_size on the own-hold loop (period {period:g} s), state sampled every 10 ms:")
     equal = run(scenario, "own_hold", max_step_size=period, sample_period=0.01)

@@ -69,8 +69,10 @@ def save_npz(path, **arrays) -> None:
 
 
 def save_figure(fig, path) -> None:
+    """`fig` at `path` (its format from the suffix), 150 dpi. The figures are laid out by their
+    constrained layout, so no tight bounding box is asked for: that would draw the figure twice."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=Path(path).suffix.lstrip("."), dpi=150, bbox_inches="tight")
+        fig.savefig(tmp, format=Path(path).suffix.lstrip("."), dpi=150)
 
 
 def current_umask() -> int:

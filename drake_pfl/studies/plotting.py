@@ -54,6 +54,8 @@ def _save(fig, path):
     path = Path(path)
     save_figure(fig, path)
     if path.suffix == ".png":
+        # The layout of the PNG's draw, kept: the PDF's draw need not compute it again.
+        fig.set_layout_engine("none")
         save_figure(fig, path.with_suffix(".pdf"))
     return fig
 

@@ -16,7 +16,9 @@ times depend on both, ratios much less.
                  (reads the state, sets a wrench of zeros): what any Python controller
                  pays at least
   simulate()     the closed loop of `drake_pfl.studies.simulate.simulate` (whatever the
-                 builder wires today, loggers and divergence monitor included)
+                 builder wires today, loggers and divergence monitor included); also on the
+                 four thrusters (diagrams/case_a_thrusters.yaml, the same 30 s), which the
+                 thrusters issue asks to stay within the same target
   own hold       plant + actuation + PflController(period=...) with no separate hold,
                  state, wrench and reference logged at the period (as the builder does),
                  without and with a per-step Python monitor like simulate()'s
@@ -66,6 +68,7 @@ from drake_pfl.systems.platform_actuation import MakePlatformActuation
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 CASE_A = DIAGRAMS / "case_a.yaml"
 CASE_A_ESTIMATED = DIAGRAMS / "case_a_estimated.yaml"
+CASE_A_THRUSTERS = DIAGRAMS / "case_a_thrusters.yaml"  # case A on the four thrusters
 MAX_STEP_HAIR = 1e-9  # relative: max_step_size = period * (1 + MAX_STEP_HAIR)
 
 
@@ -459,6 +462,8 @@ def main():
     scenario = load_scenario(CASE_A)
     if args.duration is not None:
         scenario.duration = args.duration
+    thrusters = load_scenario(CASE_A_THRUSTERS)
+    thrusters.duration = scenario.duration
     controller_cost_us(scenario, calls=1)  # numba's import and the kernel's load, once per process
     T = scenario.duration
     period = 1.0 / scenario.controller.rate_hz
@@ -474,6 +479,7 @@ def main():
         "floor: + actuation + trivial Python 1 kHz": lambda: run(scenario, "python")[0],
         "closed loop, simulate()": lambda: run_simulate(scenario),
         "closed loop, simulate(), no numba": lambda: without_numba(lambda: run_simulate(scenario)),
+        "closed loop, simulate(), thrusters": lambda: run_simulate(thrusters),
         "closed loop, own hold": lambda: run(scenario, "own_hold")[0],
         "closed loop, own hold + monitor": lambda: run(scenario, "own_hold", monitor=True)[0],
     }
@@ -507,7 +513,7 @@ def main():
     print("  cold start of a fresh process: import, construction + numba's import, first calls [s]:")
     for label, (imported, built, first) in starts.items():
         print(f"    {label:15s} {imported:6.2f} {built:6.2f} {first:6.2f}")
-    for name in ("closed loop, own hold", "closed loop, simulate()"):
+    for name in ("closed loop, own hold", "closed loop, simulate()", "closed loop, simulate(), thrusters"):
         ratio = best[name][1] / baseline[1]
         per_round = [r[name] for r in rounds]
         median = float(np.median(per_round))

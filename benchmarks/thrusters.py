@@ -9,7 +9,9 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
               shared machine the CPU time of the process is the steadier figure), and the
-              median and range of each round's ratio (the two runs back to back). The same
+              median and range of each round's ratio (the two runs back to back); the thruster
+              loop over the plant alone (benchmarks/realtime.py's baseline, run in each round:
+              the performance issue's target of 2.0 applies to it too). The same
               thruster loop without the motor lag (time_constant 0): what its states cost.
               In the loop the controller's update allocates (its mixer, `PflController(...,
               thrusters=)`). Then the floor, without a controller (half the duration): the
@@ -34,12 +36,15 @@ import time
 
 import numpy as np
 from machine_info import load_average, machine
+from realtime import run as run_configuration
 
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import simulate
 from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
 from drake_pfl.systems.thrusters import ThrustAllocation, ThrustAllocator, eight_thrusters, four_thrusters
+
+PLANT_ALONE = "plant alone"
 
 
 def per_call_us(fn, inputs, rounds: int = 5) -> float:
@@ -100,9 +105,11 @@ def allocation_figures(calls: int) -> list[tuple[str, float]]:
     return rows
 
 
-def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, float]], list[float]]:
-    """(wall, CPU) seconds, best of `repeats`, per configuration; and each round's CPU ratio
-    thrusters / ideal (the two run back to back, so a slow spell of the machine hits both)."""
+def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, float]], list[float], list[float]]:
+    """(wall, CPU) seconds, best of `repeats`, per configuration (and the plant alone, the
+    performance issue's baseline: benchmarks/realtime.py's); each round's CPU ratio thrusters /
+    ideal (the two run back to back, so a slow spell of the machine hits both), and thrusters /
+    plant alone."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
     no_lag = copy.deepcopy(scenarios["case_a_thrusters"])
     no_lag.thrusters.time_constant = 0.0  # what the motor lag's four states cost
@@ -112,9 +119,15 @@ def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, 
     PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
     ThrustAllocation("suspended_platform", four_thrusters()).use_compiled_kernel()
     best = {name: (np.inf, np.inf) for name in scenarios}
-    ratios = []
+    best[PLANT_ALONE] = (np.inf, np.inf)
+    plant_scenario = copy.deepcopy(scenarios["case_a"])
+    plant_scenario.duration = duration
+    ratios, over_plant = [], []
     for _ in range(repeats):
         round_cpu = {}
+        (wall, cpu), _, _ = run_configuration(plant_scenario, "plant")  # the baseline of issue 10
+        best[PLANT_ALONE] = (min(best[PLANT_ALONE][0], wall), min(best[PLANT_ALONE][1], cpu))
+        round_cpu[PLANT_ALONE] = cpu
         for name, scenario in scenarios.items():
             start, cpu = time.perf_counter(), time.process_time()
             result = simulate(scenario=scenario, t_final=duration)
@@ -124,7 +137,8 @@ def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, 
             best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
             round_cpu[name] = cpu
         ratios.append(round_cpu["case_a_thrusters"] / round_cpu["case_a"])
-    return best, ratios
+        over_plant.append(round_cpu["case_a_thrusters"] / round_cpu[PLANT_ALONE])
+    return best, ratios, over_plant
 
 
 def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
@@ -202,7 +216,7 @@ def main(argv=None) -> None:
     print(f"machine: {machine()}")
     print(f"load average before: {load_average()}")
     if not args.no_loop:
-        best, ratios = loop_figures(args.duration, args.repeats)
+        best, ratios, over_plant = loop_figures(args.duration, args.repeats)
         (ideal, ideal_cpu), (thrusters, thrusters_cpu) = best["case_a"], best["case_a_thrusters"]
         per_s = args.duration
         print(f"\nloop, simulate(), {args.duration:g} s simulated, best of {args.repeats} (wall | CPU of the process):")
@@ -213,6 +227,12 @@ def main(argv=None) -> None:
         print(
             f"  ratio per round (CPU, the two back to back): median {np.median(ratios):.2f}, "
             f"range {min(ratios):.2f}-{max(ratios):.2f} over {len(ratios)} rounds"
+        )
+        plant_cpu = best[PLANT_ALONE][1]
+        print(
+            f"  case_a_thrusters / plant alone (issue 10's baseline, target <= 2.0): best of each "
+            f"{thrusters_cpu / plant_cpu:.2f}; per round median {np.median(over_plant):.2f}, "
+            f"range {min(over_plant):.2f}-{max(over_plant):.2f}"
         )
         lag_wall, lag_cpu = best["case_a_thrusters, no motor lag"]
         print(

@@ -10,7 +10,7 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant, Propeller
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     JacobianWrtVariable,
@@ -695,7 +695,8 @@ def test_the_thruster_motors_are_cpp_primitives_fed_at_the_lag_or_without_one_at
     if time_constant:
         assert isinstance(first, FirstOrderLowPassFilter)
     assert motors.thrust.get_system() is systems["thrust_limits"]
-    assert motors.body_poses.get_system() is systems["propellers"]
+    assert isinstance(systems["propellers"], Propeller)
+    assert motors.body_poses.get_system() is motors.spatial_forces.get_system() is systems["propellers"]
     assert motors.thrust_command.size() == motors.thrust.size() == config.count
 
 
@@ -709,25 +710,36 @@ def test_the_sampled_station_feeds_the_thrusters_from_the_controllers_mixer():
     assert controller.get_thrust_allocation() is not None
     # The motors straight in the station, fed by the controller's held commands; no block.
     assert not station.HasSubsystemNamed(thrusters.THRUSTERS)
-    lag = station.GetSubsystemByName("motor_lag")
-    assert station.GetSubsystemByName("thrust_limits") and station.GetSubsystemByName("propellers")
-    assert station.GetSubsystemByName(CONTROLLER).get_thrust_command_output_port() is not None
-    assert lag.get_input_port().size() == scenario.thrusters.count
+    lag, limits, rotors = (station.GetSubsystemByName(n) for n in ("motor_lag", "thrust_limits", "propellers"))
+    plant = station.GetSubsystemByName("plant")
+    edges = station.connection_map()  # {(system, input index): (system, output index)}
+    command = controller.get_thrust_command_output_port()
+    assert edges[(lag, lag.get_input_port().get_index())] == (controller, command.get_index())
+    assert edges[(limits, limits.get_input_port().get_index())] == (lag, lag.get_output_port().get_index())
+    forces = plant.get_applied_spatial_force_input_port()
+    assert edges[(plant, forces.get_index())] == (rotors, rotors.get_spatial_forces_output_port().get_index())
     # The continuous loop (Linearize) keeps the block's own allocation.
     continuous = MakeSuspendedPlatformDiagram(scenario, loop="continuous")
     assert continuous.GetSubsystemByName(thrusters.THRUSTERS).HasInputPort("wrench")
     assert continuous.GetSubsystemByName(CONTROLLER).get_thrust_allocation() is None
 
 
-@pytest.mark.parametrize("feedback", ["true_state", "estimated"])
-def test_logged_wrench_and_thrust_command_are_those_of_the_sample(feedback):
+@pytest.mark.parametrize(
+    "name, feedback",
+    [
+        ("case_a_thrusters", "true_state"),
+        ("case_a_thrusters", "estimated"),
+        ("experiment_known_load_eight_thrusters", "true_state"),  # the QP through the builder
+    ],
+)
+def test_logged_wrench_and_thrust_command_are_those_of_the_sample(name, feedback):
     """u[k] is the controller's wrench of sample k and thrust_command[k] its allocation at x[k]
     (both held by the controller and its mixer, logged a sample late and realigned), on true and
-    on estimated state; the last sample included."""
+    on estimated state, with four and eight thrusters; the last sample included."""
     from drake_pfl.scenario import load_scenario
     from drake_pfl.studies.simulate import simulate
 
-    s = load_scenario("case_a_thrusters")
+    s = load_scenario(name)
     s.feedback = feedback
     r = simulate(scenario=s, t_final=0.05)
     assert r.outcome == "completed" and len(r.t) == 51 == len(r.u) == len(r.thrusters.thrust_command)

@@ -51,7 +51,7 @@ import operator
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import Propeller, PropellerInfo
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem_, OutputPort
 from pydrake.systems.primitives import (
@@ -845,12 +845,13 @@ class ThrusterMotorPorts:
     body_poses: InputPort  # the rotors' (Propeller's) body poses input
 
 
-def AddThrusterMotors(builder: DiagramBuilder, plant, config: ThrustersConfig) -> ThrusterMotorPorts:
+def AddThrusterMotors(builder: DiagramBuilder, plant: MultibodyPlant, config: ThrustersConfig) -> ThrusterMotorPorts:
     """Adds what follows the allocation, all Drake C++ primitives, to `builder`: the motor lag
     (`motor_lag`, a FirstOrderLowPassFilter, unless time_constant is 0), the thrust limits
     (`thrust_limits`, Saturation) and the rotors (`propellers`, one Propeller with a PropellerInfo
-    per thruster on `plant`'s platform body). The caller feeds `thrust_command` held commands
-    and connects `body_poses` and `spatial_forces`.
+    per thruster on the platform body of `plant`, which must be finalized). The caller feeds
+    `thrust_command` held commands and connects `body_poses` and `spatial_forces`. The systems
+    have these names, so one builder takes one set of thruster motors.
 
     The sampled closed loop adds them straight into its diagram, fed by the controller's mixer
     (`PflController(..., thrusters=)`), rather than as a nested block: the motor lag's states

@@ -119,19 +119,46 @@ def test_one_logger_per_publish_period_and_each_output_in_its_rows(diagrams_dir)
     s = load_scenario(diagrams_dir / "case_a_thrusters.yaml")
     s.feedback = "estimated"
     r = build_run(s)
+    size = {name: r.station.GetOutputPort(name).size() for name in r.logged}
+    at_rate = ("state", "wrench", "estimate", "thrust", "thrust_command")
+    assert set(r.logged) == {*at_rate, "estimator_covariance"}
     sinks = [system for system in r.root.GetSystems() if isinstance(system, VectorLogSink)]
-    assert sorted(sink.get_input_port().size() for sink in sinks) == [10 + 3 + 10 + 4 + 4, 100]
-    assert set(r.logged) == {"state", "wrench", "estimate", "thrust", "thrust_command", "estimator_covariance"}
+    assert sorted(sink.get_input_port().size() for sink in sinks) == sorted(
+        [sum(size[name] for name in at_rate), size["estimator_covariance"]]
+    )
     assert r.logged["estimator_covariance"].logger is not r.logged["state"].logger
-    r.simulator.AdvanceTo(0.02)  # ends with the publish of t = 0.02 s, before that instant's updates
+    t_end = 0.02
+    r.simulator.AdvanceTo(t_end)  # ends with the publish of t_end, before that instant's updates
     station_context = r.station.GetMyContextFromRoot(r.context)
     for name, logged in r.logged.items():
         t, samples = logged.samples(r.context)
-        assert t[-1] == 0.02 and samples.shape == (len(t), r.station.GetOutputPort(name).size())
+        assert t[-1] == t_end and samples.shape == (len(t), size[name])
         np.testing.assert_array_equal(samples[-1], r.station.GetOutputPort(name).Eval(station_context))
         assert np.abs(samples[-1]).max() > 0
-    assert len(r.logged["state"].samples(r.context)[0]) == 21
-    assert len(r.logged["estimator_covariance"].samples(r.context)[0]) == 0.02 / COVARIANCE_LOG_PERIOD + 1
+    assert len(r.logged["state"].samples(r.context)[0]) == round(t_end * s.controller.rate_hz) + 1
+    assert len(r.logged["estimator_covariance"].samples(r.context)[0]) == round(t_end / COVARIANCE_LOG_PERIOD) + 1
+
+
+@pytest.mark.parametrize("rate_hz, log_period", [(1000.0, 0.01), (100.0, 0.01), (50.0, 0.02), (250.0, 0.012)])
+def test_the_covariance_is_logged_at_whole_controller_periods_and_timed_at_its_sample(rate_hz, log_period):
+    """P_t is the time of the sample whose P was logged (the one just before each log time), at
+    any controller rate: never before t = 0, never a P twice."""
+    from drake_pfl.studies.simulate import covariance_log_period
+
+    assert covariance_log_period(rate_hz) == pytest.approx(log_period, rel=1e-12)
+    from drake_pfl.checks import Checker
+
+    s = load_scenario("experiment_known_load")  # the experiment's gains: stable at 50 Hz too
+    s.controller.rate_hz = s.sensors.platform_imu.rate_hz = s.sensors.load_imu.rate_hz = rate_hz
+    s.check(Checker("test"))
+    r = simulate(scenario=s, t_final=0.1)
+    assert r.outcome == "completed"
+    P_t = r.estimation.P_t
+    # the log at t = 0 (P before any sample) is dropped; the next holds the sample before it
+    assert P_t[0] == pytest.approx(log_period - 1.0 / rate_hz, abs=1e-12)
+    np.testing.assert_allclose(np.diff(P_t), log_period, rtol=1e-9)
+    # each is a sample time of the run
+    assert np.abs(P_t[:, None] - r.t[None, :]).min(axis=1).max() < 1e-9
 
 
 def test_large_initial_yaw_turns_the_short_way(diagrams_dir):

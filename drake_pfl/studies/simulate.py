@@ -15,7 +15,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.scenario import Scenario
@@ -32,7 +32,7 @@ OUTCOMES = {
     "stalled": "the integrator stopped making progress (its step collapsed, or no simulated progress "
     "within the wall-clock budget), or it failed",
 }
-COVARIANCE_LOG_PERIOD = 0.01  # [s]
+COVARIANCE_LOG_PERIOD = 0.01  # [s], rounded up to a whole number of controller periods (covariance_log_period)
 # A stall: steps shorter than STALL_STEP_S for STALL_STEPS steps in a row, or less than one
 # controller period of simulated time in STALL_WALL_S of wall time.
 STALL_STEP_S = 1e-10
@@ -45,7 +45,7 @@ class Estimation:
     """The StateEstimator's record of a run with feedback: estimated | observed."""
 
     x_hat: np.ndarray  # (N, 2n) estimate x̂_{k|k} at the samples t
-    P_t: np.ndarray  # (K,) times of the covariance samples (every 10 ms)
+    P_t: np.ndarray  # (K,) times of the covariance samples (every 10 ms at 1 kHz: covariance_log_period)
     P: np.ndarray  # (K, 2n, 2n) covariance P_{k|k} at P_t
     skipped_samples: int  # sensor samples left out (missing or not finite)
 
@@ -177,12 +177,20 @@ class EstimatorFailure(RuntimeError):
     """Raised by the run's watch when the estimate stops being finite."""
 
 
+def covariance_log_period(rate_hz: float) -> float:
+    """The estimator covariance's log period: COVARIANCE_LOG_PERIOD rounded up to a whole number
+    of controller periods (0.01 s at 1 kHz and 100 Hz, 0.02 s at 50 Hz, 0.012 s at 250 Hz), so
+    that each logged P is that of the sample just before it (and none is logged twice)."""
+    period = 1.0 / rate_hz
+    return period * max(1, math.ceil(COVARIANCE_LOG_PERIOD / period - 1e-9))
+
+
 @dataclasses.dataclass(frozen=True)
 class Logged:
     """Where a logged station output's samples are: the logger of its publish period (one for
     all the outputs logged at that period, through a Multiplexer) and its rows in that log."""
 
-    logger: object  # VectorLogSink
+    logger: VectorLogSink
     rows: slice
 
     def samples(self, root_context) -> tuple[np.ndarray, np.ndarray]:
@@ -200,7 +208,7 @@ class Run:
     station: object  # the scenario's diagram (MakeSuspendedPlatformDiagram)
     simulator: Simulator
     context: object
-    logged: dict  # {station output name: Logged}
+    logged: dict[str, Logged]  # {station output name: Logged}
     meshcat: object | None
 
 
@@ -240,7 +248,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
     if not scenario.reference_is_constant:
         logged["reference"] = period
     if scenario.feedback != "true_state":
-        logged.update(estimate=period, estimator_covariance=COVARIANCE_LOG_PERIOD)
+        logged.update(estimate=period, estimator_covariance=covariance_log_period(scenario.controller.rate_hz))
     if scenario.actuation == "thrusters":
         logged.update(thrust=period, thrust_command=period)  # u_realized: computed from these after the run
     logged = _add_loggers(builder, station, logged)

@@ -158,7 +158,7 @@ def test_eigenvalues_figure_on_the_unit_circle(tmp_path):
     fig = plot_eigenvalues(lins, tmp_path / "z.png", title="planar_2dof: eigenvalues")
     assert written(tmp_path / "z.png")
     whole, zoom = fig.axes
-    assert whole.get_title(loc="left") == "planar_2dof: eigenvalues (1000 Hz)"
+    assert fig.get_suptitle() == "planar_2dof: eigenvalues (1000 Hz)"
     circle = max(whole.get_lines(), key=lambda line: len(line.get_xdata()))
     np.testing.assert_allclose(np.hypot(circle.get_xdata(), circle.get_ydata()), 1.0, atol=1e-12)
     # the zoom resolves PFL-C's slowest eigenvalue inside the circle (|z| = exp(max Re s T) < 1)
@@ -166,6 +166,28 @@ def test_eigenvalues_figure_on_the_unit_circle(tmp_path):
     assert np.exp(lins[1].poles.real.max() * lins[1].period) == pytest.approx(z_max, abs=1e-6)
     lo, hi = zoom.get_xlim()
     assert lo < z_max < 1.0 < hi and (1.0 - lo) < 0.05
+
+
+def test_a_long_eigenvalue_title_overlaps_no_other_text_and_stays_on_the_figure(tmp_path):
+    """The title with the longest shipped scenario name (as reproduce writes it) runs into
+    neither panel's title, and every title lies within the saved figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    lins = [
+        linearize(Scenario(model="planar_double_pendulum", controller=dataclass_mode(m))) for m in ("pfl_s", "pfl_c")
+    ]
+    title = "crane_closed_loop_shaped_pfl_c_thrusters: eigenvalues of the sampled loop"
+    fig = plot_eigenvalues(lins, tmp_path / "z.png", title=title)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    texts = [fig._suptitle, *(ax.title for ax in fig.axes)]
+    boxes = [text.get_window_extent(renderer) for text in texts]
+    page = fig.bbox
+    for text, box in zip(texts, boxes):
+        assert text.get_text()
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 and box.y1 <= page.y1, text
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            assert not boxes[i].overlaps(boxes[j]), (texts[i].get_text(), texts[j].get_text())
 
 
 def dataclass_mode(mode):

@@ -379,7 +379,8 @@ def plot_eigenvalues(linearizations, path, *, title="Eigenvalues of the sampled 
     for ax in (ax_all, ax_zoom):
         ax.grid(True, alpha=0.3)
     rate = ", ".join(sorted({f"{1 / lin.period:g} Hz" for lin in linearizations}))
-    ax_all.set_title(f"{title} ({rate})", loc="left", fontsize="medium")
+    fig.suptitle(f"{title} ({rate})", fontsize="medium")  # a long scenario name fits across both panels
+    ax_all.set_title("the unit disc", fontsize="medium")
     ax_zoom.set_title("within 1 % of the unit circle", fontsize="medium")
     fig.legend(*ax_zoom.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize="small")
     return _save(fig, path)

@@ -4,6 +4,7 @@ import dataclasses
 import re
 import time
 
+import numpy as np
 import pytest
 
 from drake_pfl.checks import ConfigError
@@ -135,3 +136,29 @@ def test_a_stalled_integrator_is_stopped_with_the_reason(monkeypatch):
     r = simulate(scenario=s, t_final=1.0)
     assert r.outcome == "stalled" and "integrator stalled" in r.reason
     assert r.sim_time_s < 0.2
+
+
+def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_velocity():
+    """The watch reads the plant's own state at every sample: with the bound at half the largest
+    joint speed of the free run, the run stops at the first sample past it, with the samples
+    before it logged."""
+    s = load_scenario("case_a")
+    free = simulate(scenario=s, t_final=0.3)
+    speeds = np.abs(free.v).max(axis=1)
+    s.divergence_velocity = 0.5 * speeds.max()
+    k = int(np.argmax(speeds > s.divergence_velocity))
+    r = simulate(scenario=s, t_final=0.3)
+    assert r.outcome == "diverged" and "above divergence_velocity" in r.reason
+    assert r.sim_time_s == pytest.approx(free.t[k], abs=1e-12) and len(r.t) == k
+    np.testing.assert_array_equal(r.q, free.q[:k])
+
+
+def test_the_crane_trolleys_speed_is_no_joint_speed_of_the_divergence_watch():
+    """The bound applies to the chain's joints (by name), not to the crane's trolley, which
+    drives at 1 m/s here: a bound just above the chain's largest speed lets the run finish."""
+    s = load_scenario("crane_pfl_c")
+    free = simulate(scenario=s, t_final=6.0)
+    chain_max = np.abs(free.v).max()
+    assert chain_max < 0.5  # [rad/s]; the trolley's 1.0 m/s is above the bound below
+    s.divergence_velocity = 1.05 * chain_max
+    assert simulate(scenario=s, t_final=6.0).outcome == "completed"

@@ -17,7 +17,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
-from drake_pfl.builder import MakeSuspendedPlatformDiagram, SetScenarioState
+from drake_pfl.builder import PLANT, MakeSuspendedPlatformDiagram, SetScenarioState
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
 from drake_pfl.systems.pfl_controller import ControllerError
@@ -290,6 +290,19 @@ def _check_state(x, t, v_max, n) -> str:
     return ""
 
 
+def _plant_state_view(run: Run) -> tuple[np.ndarray, list[int]]:
+    """A read-only view of the simulated plant's continuous state (q, v) in the run's context,
+    which the integrator updates in place (so reading it costs no port evaluation), and the
+    rows in it of the mechanism's joint speeds, by joint name (the station's `state` output is
+    those joints' (q, v); the crane's plant has its trolley's too)."""
+    plant = run.station.GetSubsystemByName(PLANT)
+    x = plant.GetMyContextFromRoot(run.context).get_continuous_state_vector().get_value()
+    if x.size != plant.num_multibody_states():
+        raise RuntimeError(f"the plant has {x.size} continuous states, not its (q, v): is it discrete?")
+    nq = plant.num_positions()
+    return x, [nq + plant.GetJointByName(name).velocity_start() for name in run.scenario.mechanism.joints]
+
+
 def advance(run: Run, t_final: float) -> Outcome:
     """Advances `run` to t_final, watching it: the state at every controller sample and at the
     end, and the integrator's progress at every step."""
@@ -308,13 +321,18 @@ def advance(run: Run, t_final: float) -> Outcome:
         watch["outcome"], watch["reason"] = outcome, reason
         return EventStatus.ReachedTermination(run.root, reason)
 
+    x_view, speed_rows = _plant_state_view(run)
+
     def diverged(t):
-        """The state at t as a divergence: its reason, or "" (the common case, in few operations)."""
-        values = state_port.Eval(station_context).tolist()
-        speeds = values[n:]
-        if math.isfinite(sum(values)) and max(speeds) <= v_max and min(speeds) >= -v_max:
-            return ""
-        return _check_state(np.asarray(values), t, v_max, n)
+        """The state at t as a divergence: its reason, or "" (the common case, in few operations:
+        read from the plant's own state, with no port evaluation)."""
+        values = x_view.tolist()
+        if math.isfinite(sum(values)):
+            speeds = [values[i] for i in speed_rows]
+            if max(speeds) <= v_max and min(speeds) >= -v_max:
+                return ""
+        reason = _check_state(state_port.Eval(station_context), t, v_max, n)
+        return reason or f"the plant's state is not finite at t = {t:.4f} s"
 
     def monitor(root_context):
         nonlocal next_sample, t_last, short_steps, sample_wall

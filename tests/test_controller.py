@@ -389,33 +389,43 @@ def test_compiled_kernel_equals_the_python_lean_path(mode, compensation):
     assert worst < 1e-12
 
 
-def test_controller_chain_model_equals_the_plant_and_leaves_the_crane_path_on_it():
+def test_controller_chain_model_equals_the_plant_with_and_without_a_base_acceleration():
     """The compiled chain model's M and h = C qdot - tau_g equal the plant's over random states;
-    with a base acceleration fed (a crane), the compiled path keeps the plant's calls."""
+    with a base acceleration a_W fed (a crane), its h in the field g - a_W equals the plant's
+    h - tau_a (base_acceleration_generalized_forces), and the compiled path's wrench the Python
+    path's on the plant."""
     from drake_pfl.systems import pfl_controller
+    from drake_pfl.systems.crane import base_acceleration_generalized_forces
 
     if pfl_controller.compiled_kernel_3_2() is None:
         pytest.skip("numba not installed")
     controller = PflController("suspended_platform", PflControllerParams())
     assert controller.use_compiled_kernel() and controller.evaluates_chain_model()
-    plant, context = controller._plant, controller._plant_context
+    chain, plant, context = controller._chain, controller._plant, controller._plant_context
+    rng = np.random.default_rng(33)
     for x, _ in random_states(5, 50, seed=31):
-        M_chain, h_chain = controller._chain.mass_and_bias(x)
         plant.SetPositionsAndVelocities(context, x)
         M = plant.CalcMassMatrix(context)
         h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+        M_chain, h_chain = chain.mass_and_bias(x)
         assert np.abs(M_chain - M).max() < 1e-13 * np.abs(M).max()
         assert np.abs(h_chain - h).max() < 1e-13 * (1.0 + np.abs(h).max())
+        a_W = rng.uniform(-5.0, 5.0, 3)
+        h_moving = h - base_acceleration_generalized_forces(plant, context, a_W)
+        M_chain, h_chain = chain.mass_and_bias(x, chain.g_W - a_W)
+        assert np.abs(M_chain - M).max() < 1e-13 * np.abs(M).max()
+        assert np.abs(h_chain - h_moving).max() < 1e-13 * (1.0 + np.abs(h_moving).max())
+        assert np.abs(h_moving - h).max() > 0.1  # the acceleration matters
     calls = []
-    mass_and_bias = controller._chain.mass_and_bias
-    controller._chain.mass_and_bias = lambda x: calls.append(x) or mass_and_bias(x)
-    x, x_ref = next(random_states(5, 1, seed=32))
-    a_W = np.array([0.3, -0.2, 0.0])
-    u_crane = controller._calc_wrench_compiled(x, x_ref, a_W)
-    assert not calls
-    np.testing.assert_allclose(u_crane, controller._calc_wrench_python(x, x_ref, a_W), rtol=1e-12)
+    mass_and_bias = chain.mass_and_bias
+    chain.mass_and_bias = lambda x, *g: calls.append(g) or mass_and_bias(x, *g)
+    for x, x_ref in random_states(5, 5, seed=32):
+        a_W = rng.uniform(-3.0, 3.0, 3)
+        u_crane = controller._calc_wrench_compiled(x, x_ref, a_W)
+        np.testing.assert_allclose(u_crane, controller._calc_wrench_python(x, x_ref, a_W), rtol=1e-11, atol=1e-9)
+        assert calls and calls[-1] and np.allclose(calls[-1][0], chain.g_W - a_W)
     controller._calc_wrench_compiled(x, x_ref)
-    assert len(calls) == 1
+    assert calls[-1] == ()
 
 
 def test_without_numba_the_lean_path_stays_in_python(monkeypatch):

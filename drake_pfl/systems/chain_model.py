@@ -784,10 +784,12 @@ class ChainModel:
         self._basis_kernel(x, self.chain, self.g_W, self.forces, self.sensors, T, JACOBIAN_STEP, JACOBIAN_WRENCH, basis)
         return basis
 
-    def mass_and_bias(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def mass_and_bias(self, x, g_W=None) -> tuple[np.ndarray, np.ndarray]:
         """M(q) (nv x nv, column-major like Drake's CalcMassMatrix: it is symmetric) and
-        h = C(q, v) v - tau_g(q) at x (see `_mass_bias_kernel`)."""
+        h = C(q, v) v - tau_g(q) at x (see `_mass_bias_kernel`). `g_W`: the uniform field in
+        place of the plant's gravity (3,), e.g. g - a_W for a chain whose base translates with
+        acceleration a_W (docs/crane.md); None: the plant's gravity."""
         nv = self._nx // 2
         M, h = np.empty((nv, nv)), np.empty(nv)
-        self._mass_bias_kernel(x, self.chain, self.g_W, M, h)
+        self._mass_bias_kernel(x, self.chain, self.g_W if g_W is None else g_W, M, h)
         return M.T, h

@@ -662,12 +662,18 @@ def PflController_(T):
             if chain is None or not chain.use_compiled_kernel():
                 return None
             rng = np.random.default_rng(0)
-            for _ in range(self.CHAIN_VERIFY_STATES):
+            for i in range(self.CHAIN_VERIFY_STATES):
                 x = rng.uniform(-math.pi, math.pi, 2 * self._n)
+                # every other state with a base acceleration: h - tau_a against the field g - a_W
+                a_W = rng.uniform(-3.0, 3.0, 3) if i % 2 else None
                 plant.SetPositionsAndVelocities(context, x)
                 M = plant.CalcMassMatrix(context)
                 h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
-                M_chain, h_chain = chain.mass_and_bias(x)
+                if a_W is None:
+                    M_chain, h_chain = chain.mass_and_bias(x)
+                else:
+                    h = h - self._base_acceleration_term(a_W)
+                    M_chain, h_chain = chain.mass_and_bias(x, chain.g_W - a_W)
                 M_far = np.abs(M_chain - M).max() / np.abs(M).max()
                 h_far = np.abs(h_chain - h).max() / (1.0 + np.abs(h).max())
                 if not (M_far <= self.CHAIN_VERIFY_TOLERANCE and h_far <= self.CHAIN_VERIFY_TOLERANCE):  # NaN fails
@@ -676,7 +682,7 @@ def PflController_(T):
 
         def evaluates_chain_model(self) -> bool:
             """True if the compiled path takes M and h from the compiled chain model instead of
-            the plant (when no base acceleration is fed)."""
+            the plant (with a base acceleration fed too: the field g - a_W)."""
             return self.evaluates_compiled() and self._chain is not None
 
         def output_jacobian(self, x) -> list[float]:
@@ -718,8 +724,10 @@ def PflController_(T):
             not vouch for its wrench (a refusal, a non-finite value: the same decisions)."""
             if not math.isfinite(sum(x.tolist())):  # the plant refuses a non-finite state
                 return self._calc_wrench_python(x, x_ref, a_W)
-            if self._chain is not None and a_W is None:  # M and h from the compiled chain model
-                M, h = self._chain.mass_and_bias(x)
+            chain = self._chain
+            if chain is not None:  # M and h from the compiled chain model
+                # a moving base acts as gravity g - a_W (docs/crane.md)
+                M, h = chain.mass_and_bias(x) if a_W is None else chain.mass_and_bias(x, chain.g_W - a_W)
                 if not self._compensation:
                     h = self._zeros_h
             else:

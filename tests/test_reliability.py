@@ -162,3 +162,12 @@ def test_the_crane_trolleys_speed_is_no_joint_speed_of_the_divergence_watch():
     assert chain_max < 0.5  # [rad/s]; the trolley's 1.0 m/s is above the bound below
     s.divergence_velocity = 1.05 * chain_max
     assert simulate(scenario=s, t_final=6.0).outcome == "completed"
+
+
+def test_a_scenario_changed_after_loading_is_checked_again_when_run():
+    """simulate checks the scenario it is given: a controller rate that the IMUs' 1 kHz no
+    longer divides is a one-line ConfigError naming the field, not an estimator dividing by 0."""
+    s = load_scenario("case_a_estimated")
+    s.controller.rate_hz = 100.0
+    with pytest.raises(ConfigError, match=r"field 'sensors\.platform_imu\.rate_hz' must divide controller\.rate_hz"):
+        simulate(scenario=s, t_final=0.01)

@@ -18,6 +18,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from drake_pfl.builder import PLANT, MakeSuspendedPlatformDiagram, SetScenarioState
+from drake_pfl.checks import Checker
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
 from drake_pfl.systems.pfl_controller import ControllerError
@@ -240,7 +241,10 @@ def _add_loggers(builder, station, logged: dict) -> dict:
 
 def build_run(scenario: Scenario, meshcat=None) -> Run:
     """The scenario's sampled closed loop, its logs (state, wrench and reference at the
-    controller rate; the estimator's, when there is one) and a simulator ready to advance."""
+    controller rate; the estimator's, when there is one) and a simulator ready to advance.
+    The scenario is checked again (`Scenario.check`): a caller may have changed its fields since
+    it was loaded, e.g. a controller rate that its IMUs' rates no longer divide."""
+    scenario.check(Checker("the scenario given to build_run"))
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeSuspendedPlatformDiagram(scenario, meshcat))
     period = 1.0 / scenario.controller.rate_hz

@@ -61,7 +61,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ze
 
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import simulate
+from drake_pfl.studies.simulate import MAX_STEP_HAIR, simulate
 from drake_pfl.systems.pfl_controller import PflController
 from drake_pfl.systems.platform_actuation import MakePlatformActuation
 
@@ -69,7 +69,6 @@ DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 CASE_A = DIAGRAMS / "case_a.yaml"
 CASE_A_ESTIMATED = DIAGRAMS / "case_a_estimated.yaml"
 CASE_A_THRUSTERS = DIAGRAMS / "case_a_thrusters.yaml"  # case A on the four thrusters
-MAX_STEP_HAIR = 1e-9  # relative: max_step_size = period * (1 + MAX_STEP_HAIR)
 
 
 class TrivialController(LeafSystem):
@@ -412,7 +411,7 @@ def estimated_floor_us(scenario, duration: float, repeats: int) -> dict[str, flo
         diagram = builder.Build()
         simulator = Simulator(diagram)
         config = copy.copy(scenario.simulator)
-        config.max_step_size = period * (1 + 1e-9)  # as simulate() sets it
+        config.max_step_size = period * (1 + MAX_STEP_HAIR)  # as simulate() sets it
         ApplySimulatorConfig(config, simulator)
         context = simulator.get_mutable_context()
         diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))

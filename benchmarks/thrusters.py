@@ -40,7 +40,7 @@ from realtime import run as run_configuration
 
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import simulate
+from drake_pfl.studies.simulate import MAX_STEP_HAIR, simulate
 from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
 from drake_pfl.systems.thrusters import ThrustAllocation, ThrustAllocator, eight_thrusters, four_thrusters
 
@@ -186,7 +186,7 @@ def primitive_floor(duration: float, repeats: int) -> dict[str, float]:
         builder.Connect(forces, plant.get_applied_spatial_force_input_port())
         simulator = Simulator(builder.Build())
         settings = copy.copy(scenario.simulator)
-        settings.max_step_size = period * (1 + 1e-9)  # as simulate() sets it
+        settings.max_step_size = period * (1 + MAX_STEP_HAIR)  # as simulate() sets it
         ApplySimulatorConfig(settings, simulator)
         plant.SetPositionsAndVelocities(
             plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),

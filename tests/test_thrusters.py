@@ -25,6 +25,7 @@ from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_pfl.checks import Checker, ConfigError
 from drake_pfl.model import PLATFORM_BODY, WrenchJacobian, add_mechanism, get_mechanism
+from drake_pfl.studies.simulate import MAX_STEP_HAIR
 from drake_pfl.systems import thrusters
 from drake_pfl.systems.meshcat_overlay import MeshcatOverlay
 from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
@@ -590,7 +591,7 @@ def _sampled_thruster_loop(config, *, mixer: bool, t_final: float):
     context = diagram.CreateDefaultContext()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context), CASE_A)
     simulator = Simulator(diagram, context)
-    simulator.get_mutable_integrator().set_maximum_step_size(period * (1 + 1e-9))
+    simulator.get_mutable_integrator().set_maximum_step_size(period * (1 + MAX_STEP_HAIR))
     simulator.AdvanceTo(t_final)
     return state_log.FindLog(context).data().T, command_log.FindLog(context).data().T, allocation
 

@@ -39,6 +39,8 @@ COVARIANCE_LOG_PERIOD = 0.01  # [s], rounded up to a whole number of controller 
 STALL_STEP_S = 1e-10
 STALL_STEPS = 2000
 STALL_WALL_S = 20.0
+# A largest step equal to the controller period is raised by this relative hair (build_run).
+MAX_STEP_HAIR = 1e-9
 
 
 @dataclasses.dataclass
@@ -265,7 +267,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
         # step before each sample (rounding of the event times); a hair above it does not, and
         # changes the trajectory by ~1e-14 (docs/performance.md).
         config = copy.copy(config)
-        config.max_step_size *= 1 + 1e-9
+        config.max_step_size *= 1 + MAX_STEP_HAIR
     ApplySimulatorConfig(config, simulator)
     context = simulator.get_mutable_context()
     from pydrake.common import RandomGenerator

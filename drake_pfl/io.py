@@ -68,11 +68,42 @@ def save_npz(path, **arrays) -> None:
         np.savez_compressed(tmp, **arrays)
 
 
+FIGURE_DPI = 150  # every figure file's resolution
+
+
 def save_figure(fig, path) -> None:
-    """`fig` at `path` (its format from the suffix), 150 dpi. The figures are laid out by their
-    constrained layout, so no tight bounding box is asked for: that would draw the figure twice."""
+    """`fig` at `path` (its format from the suffix), FIGURE_DPI. A figure with a layout engine
+    (the constrained layout) is laid out once, at FIGURE_DPI, and keeps that layout for every file
+    saved after (see `lay_out`)."""
+    lay_out(fig, FIGURE_DPI)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=Path(path).suffix.lstrip("."), dpi=150)
+        fig.savefig(tmp, format=Path(path).suffix.lstrip("."), dpi=FIGURE_DPI)
+
+
+def lay_out(fig, dpi: float) -> None:
+    """Runs `fig`'s layout engine once, with the renderer and resolution its files are drawn at,
+    and removes the engine, so that the positions stay as laid out. `savefig` would otherwise
+    draw the whole figure unrendered before each file, to lay it out (or, with the layout
+    already fixed, to no purpose), then draw it again. A figure without an engine is left
+    as it is."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    engine = fig.get_layout_engine()
+    if engine is None:
+        return
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)  # the PNG's renderer (text extents in its pixels)
+    kept_dpi = fig.dpi
+    fig.dpi = dpi
+    try:
+        engine.execute(fig)
+    finally:
+        fig.dpi = kept_dpi
+    # None, not "none": savefig draws a figure with any engine (even the placeholder that
+    # "none" leaves) once unrendered first. The rc settings would choose an engine for None.
+    with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
 
 
 def current_umask() -> int:

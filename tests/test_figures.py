@@ -242,3 +242,55 @@ def test_tracking_reference_is_the_sinusoid_and_its_derivative(diagrams_dir):
     np.testing.assert_allclose(r.x_ref[:, 5], 0.15 * w * np.cos(w * t), atol=1e-6)
     np.testing.assert_allclose(r.x_ref[:, 3], -0.15 * np.sin(w * t), atol=1e-8)
     assert np.abs(r.q[-1, 0] - r.x_ref[-1, 0]) < 0.02  # it follows
+
+
+def _constrained_figure():
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    axes = fig.subplots(2, 1)
+    for ax in axes:
+        ax.plot(np.linspace(0, 1, 50), np.sin(np.linspace(0, 6, 50)))
+        ax.set_ylabel("a long label [rad/s]")
+    fig.suptitle("a title")
+    return fig
+
+
+def test_save_figure_draws_once_per_file_at_the_constrained_layout(tmp_path, monkeypatch):
+    """Two files of one figure cost two draws (savefig alone would draw each twice, once
+    unrendered for the layout), and its axes sit where savefig's own constrained layout puts
+    them: the same PNG pixels."""
+    from matplotlib.figure import Figure
+
+    from drake_pfl.io import FIGURE_DPI, save_figure
+
+    reference = _constrained_figure()
+    reference.savefig(tmp_path / "reference.png", dpi=FIGURE_DPI)  # matplotlib's way
+    draws = []
+    draw = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(1) or draw(self, renderer))
+    fig = _constrained_figure()
+    save_figure(fig, tmp_path / "ours.png")
+    save_figure(fig, tmp_path / "ours.pdf")
+    assert len(draws) == 2
+    assert fig.get_layout_engine() is None  # laid out once; the positions stay
+    for ours, theirs in zip(fig.axes, reference.axes):
+        np.testing.assert_allclose(ours.get_position().bounds, theirs.get_position().bounds, atol=1e-12)
+    from PIL import Image
+
+    a, b = (np.asarray(Image.open(tmp_path / f"{n}.png")) for n in ("ours", "reference"))
+    assert a.shape == b.shape and (a == b).all()
+    assert (tmp_path / "ours.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_save_figure_leaves_a_figure_without_layout_engine_as_it_is(tmp_path):
+    from matplotlib.figure import Figure
+
+    from drake_pfl.io import save_figure
+
+    fig = Figure(figsize=(4, 3))
+    ax = fig.subplots()
+    ax.set_position([0.2, 0.2, 0.5, 0.5])
+    save_figure(fig, tmp_path / "plain.png")
+    assert fig.get_layout_engine() is None
+    np.testing.assert_allclose(ax.get_position().bounds, (0.2, 0.2, 0.5, 0.5))

@@ -52,10 +52,8 @@ def _save(fig, path):
     from pathlib import Path
 
     path = Path(path)
-    save_figure(fig, path)
+    save_figure(fig, path)  # laid out once, for both files
     if path.suffix == ".png":
-        # The layout of the PNG's draw, kept: the PDF's draw need not compute it again.
-        fig.set_layout_engine("none")
         save_figure(fig, path.with_suffix(".pdf"))
     return fig
 

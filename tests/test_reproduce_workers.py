@@ -128,3 +128,45 @@ def test_workers_write_what_one_process_writes(tmp_path):
             for d in (one, two):
                 d.pop("wall_time_s", None)
             assert one == two, (name, file)
+
+
+def test_every_compiled_kernel_is_in_one_workers_share():
+    """Each `compiled_*` getter of drake_pfl/systems is in exactly one chain of KERNEL_CHAINS
+    (a new kernel left out would be compiled by every worker again), and each share of 1 to 4
+    workers covers every chain once, the longest chain alone on two workers."""
+    import ast
+    from pathlib import Path
+
+    import drake_pfl.systems
+    from drake_pfl.studies.workers import KERNEL_CHAIN_SECONDS, KERNEL_CHAINS, kernel_shares
+
+    getters = set()
+    for path in Path(drake_pfl.systems.__file__).parent.glob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef) and node.name.startswith("compiled_"):
+                getters.add((path.stem, node.name))
+    listed = [getter for chain in KERNEL_CHAINS for getter in chain]
+    assert sorted(listed) == sorted(getters)
+    assert len(KERNEL_CHAIN_SECONDS) == len(KERNEL_CHAINS)
+    for count in range(1, 5):
+        shares = kernel_shares(count)
+        assert len(shares) == count and sorted(c for share in shares for c in share) == list(range(len(KERNEL_CHAINS)))
+    assert kernel_shares(2)[0] == [0]
+
+
+def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
+    from drake_pfl.studies import workers
+    from drake_pfl.systems import chain_model, pfl_controller, state_estimator, thrusters
+
+    calls = []
+    for module in (chain_model, pfl_controller, state_estimator, thrusters):
+        for name in dir(module):
+            if name.startswith("compiled_"):
+                monkeypatch.setattr(module, name, lambda m=module.__name__, n=name: calls.append((m, n)))
+    workers.compile_share(0, 2)
+    assert [n for _, n in calls] == [n for _, n in workers.KERNEL_CHAINS[0]]
+    calls.clear()
+    workers.compile_share(3, 2)  # a worker started again takes a share too
+    assert sorted(calls) == sorted(
+        (f"drake_pfl.systems.{m}", n) for c in workers.kernel_shares(2)[1] for m, n in workers.KERNEL_CHAINS[c]
+    )

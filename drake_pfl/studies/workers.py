@@ -1,6 +1,7 @@
 """What every local worker process of drake-pfl (campaign's, reproduce's) does first: leave
 Ctrl-C to its parent, and end with the parent however the parent ends (a Ctrl-C, an error, a
-kill -9), so that no worker outlives the command that started it."""
+kill -9), so that no worker outlives the command that started it; and, for workers that will
+need every compiled kernel (reproduce's), compile their share of them (`compile_share`)."""
 
 import contextlib
 import ctypes
@@ -9,6 +10,43 @@ import signal
 import sys
 import threading
 import time
+
+# The numba kernels, as chains that compile in order (a kernel after those it calls), with their
+# compile times from scratch on the 2-core machine of docs/performance.md [s]. A worker that
+# compiles a chain writes it to numba's on-disk cache; the others load it from there (about 0.1 s
+# a kernel) instead of compiling it too.
+KERNEL_CHAINS = (
+    (("chain_model", "compiled_chain_terms"), ("chain_model", "compiled_model_kernel"),
+     ("chain_model", "compiled_basis_kernel"), ("chain_model", "compiled_mass_bias_kernel")),
+    (("state_estimator", "compiled_ekf_kernel"),),
+    (("chain_model", "compiled_drag_kernel"),),
+    (("pfl_controller", "compiled_kernel_3_2"),),
+    (("thrusters", "compiled_closed_form"),),
+)  # fmt: skip
+KERNEL_CHAIN_SECONDS = (11.8, 3.2, 3.0, 2.3, 1.3)
+
+
+def kernel_shares(count: int) -> list[list[int]]:
+    """The chains of KERNEL_CHAINS (indices) for each of `count` workers: the longest first, each
+    to the worker with the least so far."""
+    shares, loads = [[] for _ in range(count)], [0.0] * count
+    for chain in sorted(range(len(KERNEL_CHAINS)), key=lambda i: -KERNEL_CHAIN_SECONDS[i]):
+        worker = loads.index(min(loads))
+        shares[worker].append(chain)
+        loads[worker] += KERNEL_CHAIN_SECONDS[chain]
+    return shares
+
+
+def compile_share(worker: int, count: int) -> None:
+    """Compiles (or loads from numba's cache) worker `worker`'s share of the kernels, of `count`
+    workers that will each need them all: on a fresh install each kernel is then compiled by one
+    worker instead of by every one (22 s of CPU each). Without numba, or with DRAKE_PFL_NO_NUMBA,
+    it does nothing (the getters return None)."""
+    import importlib
+
+    for chain in kernel_shares(count)[worker % count]:
+        for module, getter in KERNEL_CHAINS[chain]:
+            getattr(importlib.import_module(f"drake_pfl.systems.{module}"), getter)()
 
 
 class WorkerDied(RuntimeError):

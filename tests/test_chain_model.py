@@ -27,7 +27,7 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_pfl.builder import ESTIMATOR, MakeEstimatorChainModel, MakeEstimatorModel
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import advance, build_run, collect
-from drake_pfl.systems.chain_model import ChainModel
+from drake_pfl.systems.chain_model import ChainModel, compiled_model_kernel
 from drake_pfl.systems.sensors import ImuConfig, SensorNoise, SensorsConfig, add_imus
 from drake_pfl.systems.state_estimator import StateEstimator
 
@@ -284,6 +284,29 @@ def test_compiled_kernel_equals_its_python_run_to_the_bit():
         x, u = rng.uniform(-2.0, 2.0, 10), rng.uniform(-2000.0, 2000.0, 3)
         np.testing.assert_array_equal(compiled.f(x, u), python.f(x, u))
         np.testing.assert_array_equal(compiled.h(x, u), python.h(x, u))
+
+
+def test_the_fused_prediction_equals_heuns_step_through_f_and_h_to_the_bit():
+    """ChainModel.predict (one call) gives the floats of the estimator's Heun step written with f
+    and numpy, and of h at its result, compiled and in Python; without a prediction x itself."""
+    scenario = dataclasses.replace(load_scenario(DIAGRAMS / "case_a_estimated.yaml"), sensors=MOUNTED)
+    model = MakeEstimatorModel(scenario)
+    python, compiled = MakeEstimatorChainModel(model, scenario), MakeEstimatorChainModel(model, scenario)
+    chains = [python] + ([compiled] if compiled.use_compiled_kernel() else [])
+    rng = np.random.default_rng(4)
+    T = 1e-3
+    for _ in range(10):
+        x, u = rng.uniform(-2.0, 2.0, 10), rng.uniform(-2000.0, 2000.0, 3)
+        for chain in chains:
+            k1 = chain.f(x, u)
+            x_bar = x + (0.5 * T) * (k1 + chain.f(x + T * k1, u))
+            ours, y = chain.predict(x, u, T)
+            np.testing.assert_array_equal(ours, x_bar)
+            np.testing.assert_array_equal(y, chain.h(x_bar, u))
+            same, y0 = chain.predict(x, u, T, False)
+            np.testing.assert_array_equal(same, x)
+            np.testing.assert_array_equal(y0, chain.h(x, u))
+    assert len(chains) == 2 or compiled_model_kernel() is None
 
 
 def test_unsupported_plants_have_no_chain_model():

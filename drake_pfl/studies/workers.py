@@ -17,13 +17,14 @@ import time
 # a kernel) instead of compiling it too.
 KERNEL_CHAINS = (
     (("chain_model", "compiled_chain_terms"), ("chain_model", "compiled_model_kernel"),
-     ("chain_model", "compiled_basis_kernel"), ("chain_model", "compiled_mass_bias_kernel")),
+     ("chain_model", "compiled_predict_kernel"), ("chain_model", "compiled_basis_kernel"),
+     ("chain_model", "compiled_mass_bias_kernel")),
     (("state_estimator", "compiled_ekf_kernel"),),
     (("chain_model", "compiled_drag_kernel"),),
     (("pfl_controller", "compiled_kernel_3_2"),),
     (("thrusters", "compiled_closed_form"),),
 )  # fmt: skip
-KERNEL_CHAIN_SECONDS = (11.8, 3.2, 3.0, 2.3, 1.3)
+KERNEL_CHAIN_SECONDS = (13.2, 3.2, 3.0, 2.3, 1.3)
 
 
 def kernel_shares(count: int) -> list[list[int]]:

@@ -20,6 +20,10 @@ written as plain loops over the chain (`_model_kernel`), compiled by numba
 - the sensors as Drake's: an accelerometer reads R_SW (a_WS - g_W), a gyroscope R_SW w_WB, the
   magnetometer (an accelerometer at rest whose "gravity" is -m_W) R_SW m_W.
 
+The estimator's prediction (Heun's step, two evaluations of f) and its reading h at the result
+run as one compiled call too (`_predict_kernel`, `ChainModel.predict`): one call from Python per
+sample instead of three, the same floats.
+
 The same table and the same pose and Jacobian passes (`_link_poses`, `_body_jacobians`) give the
 wind's aerodynamic drag as generalized forces (`drag_kernel`, for drake_pfl/systems/wind.py), from
 a kinematics-only table (`chain_table(plant, dynamics=False)`: joints only, any force elements).
@@ -358,6 +362,31 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
             y[3 * r + j] = R_WS[0, j] * m0 + R_WS[1, j] * m1 + R_WS[2, j] * m2
 
 
+def _predict_kernel(x, u, chain, g_W, forces, sensors, T, predict, x_bar, y):  # pragma: no cover (compiled)
+    """The estimator's prediction and its reading in one call: x_bar = x + T/2 (f(x) + f(x + T
+    f(x))) (Heun's step under u; x itself when not `predict`) and y = h(x_bar, u), written into
+    x_bar and y. The same operations in the same order as those steps done one `_model_kernel`
+    call and one numpy expression at a time: the same floats (tested)."""
+    nx = x.shape[0]
+    no_sensors = np.zeros((0, sensors.shape[1]))
+    no_readings = np.zeros(0)
+    if predict:
+        k1 = np.empty(nx)
+        _model_kernel(x, u, chain, g_W, forces, no_sensors, k1, no_readings)
+        xs = np.empty(nx)
+        for i in range(nx):
+            xs[i] = x[i] + T * k1[i]
+        k2 = np.empty(nx)
+        _model_kernel(xs, u, chain, g_W, forces, no_sensors, k2, no_readings)
+        half = 0.5 * T
+        for i in range(nx):
+            x_bar[i] = x[i] + half * (k1[i] + k2[i])
+    else:
+        for i in range(nx):
+            x_bar[i] = x[i]
+    _model_kernel(x_bar, u, chain, g_W, forces, sensors, np.empty(nx), y)
+
+
 def _mass_bias_kernel(x, chain, g_W, M, h):  # pragma: no cover (compiled)
     """The mass matrix M (nv x nv) and h = C(q, v) v - tau_g(q) at x, the terms of M vdot + h =
     tau_applied (no damping, no actuation: what Drake's inverse dynamics at vdot = 0 with the
@@ -593,7 +622,8 @@ def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
     return rows
 
 
-_COMPILED = {}  # "terms", "model", "mass_bias", "basis", "drag": the compiled kernels, or None without numba
+# "terms", "model", "predict", "mass_bias", "basis", "drag": the compiled kernels, or None without numba
+_COMPILED = {}
 # The Jacobian basis' finite differences: the step, relative to 1 + |x_j|, about the fifth root of
 # the machine epsilon, which balances the five-point stencil's truncation (step^4) against
 # rounding (eps / step); and the size of the wrenches whose parts are taken (see _basis_kernel).
@@ -681,6 +711,24 @@ def compiled_mass_bias_kernel():
     )
 
 
+def _warm_up_predict():
+    x, u, chain, g_W, forces, sensors, _, y = _warm_up_model()
+    return x, u, chain, g_W, forces, sensors, 1e-3, True, np.zeros_like(x), y
+
+
+def compiled_predict_kernel():
+    """`_predict_kernel` compiled by numba (cached on disk), calling the compiled `_model_kernel`,
+    or None (then the estimator predicts with `f` and `h`)."""
+    return _compile(
+        "predict",
+        _predict_kernel,
+        _warm_up_predict,
+        what="StateEstimator: the compiled prediction",
+        fallback="f and h",
+        linked={"_model_kernel": compiled_model_kernel},
+    )
+
+
 def _warm_up_basis():
     x, u, chain, g_W, forces, sensors, _, _ = _warm_up_model()
     return x, chain, g_W, forces, sensors, 1e-3, JACOBIAN_STEP, JACOBIAN_WRENCH, np.zeros((2, 4 + 3 * 2))
@@ -736,6 +784,7 @@ class ChainModel:
         self._no_readings = np.zeros(0)
         self._nx = 2 * int(max(chain[1:, _V].max() + 1, 0)) if len(chain) > 1 else 0
         self._kernel = _model_kernel
+        self._predict_kernel = _predict_kernel
         self._basis_kernel = _basis_kernel
         self._mass_bias_kernel = _mass_bias_kernel
 
@@ -759,9 +808,14 @@ class ChainModel:
 
     def use_compiled_kernel(self) -> bool:
         """Takes up the compiled kernels (numba); True if they are in use."""
-        kernel, basis, mass_bias = compiled_model_kernel(), compiled_basis_kernel(), compiled_mass_bias_kernel()
-        if kernel is not None and basis is not None and mass_bias is not None:
-            self._kernel, self._basis_kernel, self._mass_bias_kernel = kernel, basis, mass_bias
+        kernels = (
+            compiled_model_kernel(),
+            compiled_predict_kernel(),
+            compiled_basis_kernel(),
+            compiled_mass_bias_kernel(),
+        )
+        if all(k is not None for k in kernels):
+            self._kernel, self._predict_kernel, self._basis_kernel, self._mass_bias_kernel = kernels
         return self.evaluates_compiled()
 
     def evaluates_compiled(self) -> bool:
@@ -776,6 +830,14 @@ class ChainModel:
         xdot, y = np.empty(self._nx), np.empty(3 * self.sensors.shape[0])
         self._kernel(x, u, self.chain, self.g_W, self.forces, self.sensors, xdot, y)
         return y
+
+    def predict(self, x, u, T: float, predict: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(x_bar, h(x_bar, u)): Heun's step x + T/2 (f(x, u) + f(x + T f(x, u), u)) over the
+        sample period T (x itself when not `predict`) and its reading, in one call (see
+        `_predict_kernel`); the same floats as those steps taken with `f` and `h`."""
+        x_bar, y = np.empty(self._nx), np.empty(3 * self.sensors.shape[0])
+        self._predict_kernel(x, u, self.chain, self.g_W, self.forces, self.sensors, T, predict, x_bar, y)
+        return x_bar, y
 
     def jacobian_basis(self, x, num_inputs: int, T: float) -> np.ndarray:
         """The estimator's Jacobian basis at x for `num_inputs` wrench components and the sample

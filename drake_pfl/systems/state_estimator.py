@@ -383,15 +383,14 @@ class StateEstimator(LeafSystem):
         if countdown is not None and countdown.due():
             # First: its check of the chain model moves the model diagram's state and wrench.
             self.use_compiled_kernel()
-        if self._chain_in_use:
-            chain = self._chain
-            f, h = (lambda x: chain.f(x, u)), (lambda x: chain.h(x, u))
+        if self._chain_in_use:  # the prediction and its reading in one compiled call
+            x, h_x = self._chain.predict(x, u, T, k > 0)
         else:
             self._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
-            f, h = self._f, self._h
-        if k > 0:  # predict over [t_{k-1}, t_k) under u_{k-1}
-            k1 = f(x)
-            x = x + (0.5 * T) * (k1 + f(x + T * k1))
+            if k > 0:  # predict over [t_{k-1}, t_k) under u_{k-1}
+                k1 = self._f(x)
+                x = x + (0.5 * T) * (k1 + self._f(x + T * k1))
+            h_x = self._h(x)
 
         refreshed = k % self._jacobian_period == 0
         if refreshed:
@@ -400,7 +399,7 @@ class StateEstimator(LeafSystem):
             basis = state.value(self._basis_index).reshape(1 + self._nu, -1).copy()
         if self._kernel is not None and self._every_channel_every_sample and math.isfinite(sum(y.tolist())):
             # The common case compiled: every channel due and finite.
-            x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, h(x), k > 0)
+            x_new, P_new, ok = self._kernel(x, P, basis, u, self._Q, self._R, y, h_x, k > 0)
             if ok:
                 value.set_value(EkfStep(x_new, P_new, k + 1, skipped, basis if refreshed else None))
                 return
@@ -424,11 +423,11 @@ class StateEstimator(LeafSystem):
         if fine is None or fine.any():
             H = FH[nx * nx :].reshape(ny, nx)
             if fine is None:
-                R, innovation = self._R, y - h(x)
+                R, innovation = self._R, y - h_x
             else:
                 rows = np.repeat(fine, 3)
                 H, R = H[rows], self._R[np.ix_(rows, rows)]
-                innovation = y[rows] - h(x)[rows]
+                innovation = y[rows] - h_x[rows]
             HP = H @ P
             K = (inv(HP @ H.T + R) @ HP).T  # P H^T S^-1 (P and S symmetric; Eigen's inverse)
             x = x + K @ innovation

@@ -286,10 +286,11 @@ def estimator_cost_us(scenario, calls=300, *, compiled=False) -> tuple[float, fl
     return costs[0], costs[1]
 
 
-def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float]:
+def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float, float]:
     """f and h of the estimator's model per call [us], best of 3 rounds of `calls` at one random
     state and wrench: through the model diagram (the estimator's `_f`, `_h`), then on the
-    compiled chain model (nan without numba or without a chain model)."""
+    compiled chain model, with its fused prediction (`ChainModel.predict`: Heun's step and h, what
+    the estimator calls once per sample), nan without numba or without a chain model."""
     from drake_pfl.builder import MakeEstimatorChainModel, MakeEstimatorModel
     from drake_pfl.systems.state_estimator import StateEstimator
 
@@ -301,7 +302,8 @@ def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float]:
     estimator._wrench_fixed.GetMutableData().get_mutable_value().SetFromVector(u)
     fns = [lambda: estimator._f(x), lambda: estimator._h(x)]
     if chain is not None and chain.use_compiled_kernel():
-        fns += [lambda: chain.f(x, u), lambda: chain.h(x, u)]
+        T = 1.0 / scenario.controller.rate_hz
+        fns += [lambda: chain.f(x, u), lambda: chain.h(x, u), lambda: chain.predict(x, u, T)]
     costs = []
     for fn in fns:
         best = np.inf
@@ -311,7 +313,7 @@ def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float]:
                 fn()
             best = min(best, time.perf_counter() - start)
         costs.append(best / calls * 1e6)
-    return tuple(costs + [float("nan")] * (4 - len(costs)))
+    return tuple(costs + [float("nan")] * (5 - len(costs)))
 
 
 def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
@@ -579,10 +581,11 @@ def main():
             f"  EKF step alone, {label:8s}: {plain:7.1f} us, {refresh:.1f} us with the Jacobian refresh every "
             f"{p} steps ({'the chain model' if compiled else 'AutoDiffXd'}): {mean:.1f} us on average"
         )
-    f_diagram, h_diagram, f_chain, h_chain = model_cost_us(estimated)
+    f_diagram, h_diagram, f_chain, h_chain, predict_chain = model_cost_us(estimated)
     print(
         f"  the estimator's model per call: f {f_diagram:.1f} us, h {h_diagram:.1f} us through the model "
-        f"diagram; f {f_chain:.1f} us, h {h_chain:.1f} us on the compiled chain model (3 calls per sample)"
+        f"diagram (3 calls per sample); on the compiled chain model f {f_chain:.1f} us, h {h_chain:.1f} us, "
+        f"and the prediction with its reading (Heun's step and h, one call per sample) {predict_chain:.1f} us"
     )
     floor = estimated_floor_us(load_scenario(CASE_A_ESTIMATED), 4.0, args.repeats)
     print("  the floor (CPU per sample at steady state, 4 s): the same loop fed back through a no-op")

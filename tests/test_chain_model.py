@@ -309,6 +309,50 @@ def test_the_fused_prediction_equals_heuns_step_through_f_and_h_to_the_bit():
     assert len(chains) == 2 or compiled_model_kernel() is None
 
 
+def _basis_one_wrench_at_a_time(chain, x, nu, T):
+    """The Jacobian basis as `_basis_kernel` defines it, each wrench's differences by whole
+    `_model_kernel` evaluations (the kernel shares the u-free terms between wrenches)."""
+    from drake_pfl.systems.chain_model import JACOBIAN_STEP, JACOBIAN_WRENCH, _model_kernel
+
+    nx, ny = x.size, 3 * chain.sensors.shape[0]
+    basis = np.empty((1 + nu, nx * nx + ny * nx))
+    for i in range(1 + nu):
+        u = np.zeros(nu)
+        if i:
+            u[i - 1] = JACOBIAN_WRENCH
+        for j in range(nx):
+            d = JACOBIAN_STEP * (1.0 + abs(x[j]))
+            f, y = np.empty((4, nx)), np.empty((4, ny))
+            for s, offset in enumerate((2.0, 1.0, -1.0, -2.0)):
+                xs = x.copy()
+                xs[j] = x[j] + offset * d
+                _model_kernel(xs, u, chain.chain, chain.g_W, chain.forces, chain.sensors, f[s], y[s])
+            w = 1.0 / (12.0 * d)
+            for r in range(nx):
+                basis[i, r * nx + j] = (-1.0 * f[0, r] + 8.0 * f[1, r] + -8.0 * f[2, r] + 1.0 * f[3, r]) * w
+            for r in range(ny):
+                basis[i, nx * nx + r * nx + j] = (-1.0 * y[0, r] + 8.0 * y[1, r] + -8.0 * y[2, r] + 1.0 * y[3, r]) * w
+    basis[1:] = (basis[1:] - basis[0]) / JACOBIAN_WRENCH
+    basis[:, : nx * nx] *= T
+    basis[0, : nx * nx] += np.eye(nx).ravel()
+    return basis
+
+
+@pytest.mark.parametrize("name", ["case_a_estimated", "experiment_known_load_thrusters"])
+def test_the_jacobian_basis_equals_one_wrench_at_a_time_to_the_bit(name):
+    """Sharing the chain's terms and M's factor between the wrenches changes no float: the basis
+    (compiled and in Python) equals the one built from whole model evaluations per wrench."""
+    scenario = load_scenario(DIAGRAMS / f"{name}.yaml")
+    model = MakeEstimatorModel(scenario)
+    python, compiled = MakeEstimatorChainModel(model, scenario), MakeEstimatorChainModel(model, scenario)
+    chains = [python] + ([compiled] if compiled.use_compiled_kernel() else [])
+    nu = model.GetInputPort("wrench").size()
+    x = np.random.default_rng(5).uniform(-1.0, 1.0, 10)
+    expected = _basis_one_wrench_at_a_time(python, x, nu, 1e-3)
+    for chain in chains:
+        np.testing.assert_array_equal(chain.jacobian_basis(x, nu, 1e-3), expected)
+
+
 def test_unsupported_plants_have_no_chain_model():
     plant = MultibodyPlant(time_step=0.0)
     body = plant.AddRigidBody("ball", SpatialInertia.SolidSphereWithMass(1.0, 0.1))

@@ -16,7 +16,8 @@ import time
 # compiles a chain writes it to numba's on-disk cache; the others load it from there (about 0.1 s
 # a kernel) instead of compiling it too.
 KERNEL_CHAINS = (
-    (("chain_model", "compiled_chain_terms"), ("chain_model", "compiled_model_kernel"),
+    (("chain_model", "compiled_actuation"), ("chain_model", "compiled_cholesky"), ("chain_model", "compiled_solve"),
+     ("chain_model", "compiled_chain_terms"), ("chain_model", "compiled_model_kernel"),
      ("chain_model", "compiled_predict_kernel"), ("chain_model", "compiled_basis_kernel"),
      ("chain_model", "compiled_mass_bias_kernel")),
     (("state_estimator", "compiled_ekf_kernel"),),
@@ -24,7 +25,7 @@ KERNEL_CHAINS = (
     (("pfl_controller", "compiled_kernel_3_2"),),
     (("thrusters", "compiled_closed_form"),),
 )  # fmt: skip
-KERNEL_CHAIN_SECONDS = (13.2, 3.2, 3.0, 2.3, 1.3)
+KERNEL_CHAIN_SECONDS = (12.8, 3.2, 3.0, 2.3, 1.3)
 
 
 def kernel_shares(count: int) -> list[list[int]]:

@@ -269,6 +269,14 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
         if chain[k, _KIND] != _FIXED:
             col = int(chain[k, _V])
             tau[col] -= damping * chain[k, _DAMPING] * x[nv + col]
+    _add_actuation(u, forces, R, Jw, Jv, tau)
+
+
+def _add_actuation(u, forces, R, Jw, Jv, tau):  # pragma: no cover (compiled)
+    """tau += the generalized forces of the actuation u through `forces` (Drake's `Propeller`:
+    force thrust_ratio u_i along +z_P at P's origin, moment moment_ratio u_i about +z_P), at the
+    link poses R and Jacobians Jw, Jv of `_chain_terms`."""
+    nv = tau.shape[0]
     rp = np.empty(3)
     dz = np.empty(3)
     for r in range(forces.shape[0]):
@@ -285,27 +293,9 @@ def _chain_terms(x, u, chain, g_W, forces, damping, R, w, al, ac, Jw, Jv, M, tau
             tau[a] += T * (Jw[k, 0, a] * dz[0] + Jw[k, 1, a] * dz[1] + Jw[k, 2, a] * dz[2])
 
 
-# The plain helpers the kernels call, compiled with each kernel (compiled.compiled).
-_HELPERS = (_cross, _rotate, _link_poses, _body_jacobians)
-
-
-def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
-    """xdot = f(x, u) and y = h(x, u) (its rows: one per row of `sensors`, none for f alone),
-    written into xdot (2 nv) and y (3 per sensor row), for the tables above and gravity g_W.
-    Plain loops: the same function runs compiled (numba) and in Python, to the same floats."""
-    n = chain.shape[0]
-    nv = x.shape[0] // 2
-    R = np.zeros((n, 3, 3))
-    w = np.zeros((n, 3))
-    al = np.zeros((n, 3))
-    ac = np.zeros((n, 3))
-    Jw = np.zeros((n, 3, nv))
-    Jv = np.zeros((n, 3, nv))
-    M = np.zeros((nv, nv))
-    tau = np.zeros(nv)
-    _chain_terms(x, u, chain, g_W, forces, 1.0, R, w, al, ac, Jw, Jv, M, tau)
-    # vdot = M^-1 tau by Cholesky (M = L L^T).
-    L = np.zeros((nv, nv))
+def _cholesky(M, L):  # pragma: no cover (compiled)
+    """L (zeroed, lower triangular) with M = L L^T (a non-positive pivot gives NaN)."""
+    nv = M.shape[0]
     for i in range(nv):
         for j in range(i + 1):
             s = M[i, j]
@@ -315,6 +305,12 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
                 L[i, i] = math.sqrt(s) if s > 0.0 else math.nan
             else:
                 L[i, j] = s / L[j, j]
+
+
+def _solve_and_read(x, L, tau, R, w, al, ac, Jw, Jv, sensors, xdot, y):  # pragma: no cover (compiled)
+    """xdot = (v, vdot) with L L^T vdot = tau, and the readings y of `sensors`, from the terms of
+    `_chain_terms` at x."""
+    nv = x.shape[0] // 2
     vdot = np.empty(nv)
     for i in range(nv):
         s = tau[i]
@@ -360,6 +356,33 @@ def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cov
             m2 = l2 + d2 + e2 - sensors[r, _S_VEC + 2]
         for j in range(3):
             y[3 * r + j] = R_WS[0, j] * m0 + R_WS[1, j] * m1 + R_WS[2, j] * m2
+
+
+# The plain helpers the kernels call, compiled with each kernel (compiled.compiled); `_add_actuation`,
+# `_cholesky` and `_solve_and_read` are compiled once as kernels of their own and linked into those
+# that call them (see the getters below).
+_HELPERS = (_cross, _rotate, _link_poses, _body_jacobians)
+
+
+def _model_kernel(x, u, chain, g_W, forces, sensors, xdot, y):  # pragma: no cover (compiled)
+    """xdot = f(x, u) and y = h(x, u) (its rows: one per row of `sensors`, none for f alone),
+    written into xdot (2 nv) and y (3 per sensor row), for the tables above and gravity g_W.
+    Plain loops: the same function runs compiled (numba) and in Python, to the same floats."""
+    n = chain.shape[0]
+    nv = x.shape[0] // 2
+    R = np.zeros((n, 3, 3))
+    w = np.zeros((n, 3))
+    al = np.zeros((n, 3))
+    ac = np.zeros((n, 3))
+    Jw = np.zeros((n, 3, nv))
+    Jv = np.zeros((n, 3, nv))
+    M = np.zeros((nv, nv))
+    tau = np.zeros(nv)
+    _chain_terms(x, u, chain, g_W, forces, 1.0, R, w, al, ac, Jw, Jv, M, tau)
+    # vdot = M^-1 tau by Cholesky (M = L L^T).
+    L = np.zeros((nv, nv))
+    _cholesky(M, L)
+    _solve_and_read(x, L, tau, R, w, al, ac, Jw, Jv, sensors, xdot, y)
 
 
 def _predict_kernel(x, u, chain, g_W, forces, sensors, T, predict, x_bar, y):  # pragma: no cover (compiled)
@@ -422,41 +445,71 @@ def _basis_kernel(x, chain, g_W, forces, sensors, T, delta, scale, basis):  # pr
     """The estimator's Jacobian basis at x (see StateEstimator._jacobian_basis): row 0
     [I + T A_0 | H_0], row i [T A_i | H_i] (A = d xdot / dx, H = dy/dx; A_0, H_0 at u = 0 and
     A_i, H_i the parts of the unit wrench e_i, f and h being affine in u), each matrix row-major.
-    Five-point central differences of `_model_kernel` with the step delta (1 + |x_j|) in x_j
-    (truncation error ~ step^4); the unit wrenches' parts from the wrenches scale e_i, divided by
-    scale (their difference to u = 0 then stands well above the rounding of f and h)."""
+    Five-point central differences of f and h with the step delta (1 + |x_j|) in x_j (truncation
+    error ~ step^4); the unit wrenches' parts from the wrenches scale e_i, divided by scale (their
+    difference to u = 0 then stands well above the rounding of f and h). At each displaced state
+    the chain's terms and the Cholesky factor of M, which do not depend on u, are computed once
+    for the 1 + nu wrenches (the same floats as `_model_kernel` at each wrench)."""
+    n = chain.shape[0]
     nx = x.shape[0]
+    nv = nx // 2
     nu = basis.shape[0] - 1
     ny = 3 * sensors.shape[0]
     m = nx * nx
     xs = x.copy()
-    f = np.empty((4, nx))
-    y = np.empty((4, ny))
-    u = np.zeros(nu)
+    f = np.empty((nu + 1, 4, nx))
+    y = np.empty((nu + 1, 4, ny))
+    us = np.zeros((nu + 1, nu))  # 0, then scale e_i
+    for i in range(nu):
+        us[1 + i, i] = scale
+    no_u = np.zeros(0)
+    no_forces = np.zeros((0, forces.shape[1]))
+    R = np.empty((n, 3, 3))
+    w = np.empty((n, 3))
+    al = np.empty((n, 3))
+    ac = np.empty((n, 3))
+    Jw = np.empty((n, 3, nv))
+    Jv = np.empty((n, 3, nv))
+    M = np.empty((nv, nv))
+    L = np.empty((nv, nv))
+    common = np.empty(nv)  # tau without the actuation
+    tau = np.empty(nv)
     offsets = (2.0, 1.0, -1.0, -2.0)  # x + 2d, x + d, x - d, x - 2d
     weights = (-1.0, 8.0, -8.0, 1.0)  # their weights, over 12 d
-    for i in range(nu + 1):
-        for c in range(nu):
-            u[c] = 0.0
-        if i > 0:
-            u[i - 1] = scale
-        for j in range(nx):
-            d = delta * (1.0 + abs(x[j]))
-            for s in range(4):
-                xs[j] = x[j] + offsets[s] * d
-                _model_kernel(xs, u, chain, g_W, forces, sensors, f[s], y[s])
-            xs[j] = x[j]
-            w = 1.0 / (12.0 * d)
+    for j in range(nx):
+        d = delta * (1.0 + abs(x[j]))
+        for s in range(4):
+            xs[j] = x[j] + offsets[s] * d
+            # zeroed, as `_model_kernel` allocates them
+            R.fill(0.0)
+            w.fill(0.0)
+            al.fill(0.0)
+            ac.fill(0.0)
+            Jw.fill(0.0)
+            Jv.fill(0.0)
+            M.fill(0.0)
+            L.fill(0.0)
+            common.fill(0.0)
+            _chain_terms(xs, no_u, chain, g_W, no_forces, 1.0, R, w, al, ac, Jw, Jv, M, common)
+            _cholesky(M, L)
+            for i in range(nu + 1):
+                for a in range(nv):
+                    tau[a] = common[a]
+                _add_actuation(us[i], forces, R, Jw, Jv, tau)
+                _solve_and_read(xs, L, tau, R, w, al, ac, Jw, Jv, sensors, f[i, s], y[i, s])
+        xs[j] = x[j]
+        inv = 1.0 / (12.0 * d)
+        for i in range(nu + 1):
             for r in range(nx):
                 acc = 0.0
                 for s in range(4):
-                    acc += weights[s] * f[s, r]
-                basis[i, r * nx + j] = acc * w
+                    acc += weights[s] * f[i, s, r]
+                basis[i, r * nx + j] = acc * inv
             for r in range(ny):
                 acc = 0.0
                 for s in range(4):
-                    acc += weights[s] * y[s, r]
-                basis[i, m + r * nx + j] = acc * w
+                    acc += weights[s] * y[i, s, r]
+                basis[i, m + r * nx + j] = acc * inv
     for i in range(1, nu + 1):  # the unit wrenches' parts
         for c in range(m + ny * nx):
             basis[i, c] = (basis[i, c] - basis[0, c]) / scale
@@ -622,7 +675,8 @@ def sensor_table(plant, config: SensorsConfig, row_of: dict) -> np.ndarray:
     return rows
 
 
-# "terms", "model", "predict", "mass_bias", "basis", "drag": the compiled kernels, or None without numba
+# "actuation", "cholesky", "solve", "terms", "model", "predict", "mass_bias", "basis", "drag": the
+# compiled kernels, or None without numba
 _COMPILED = {}
 # The Jacobian basis' finite differences: the step, relative to 1 + |x_j|, about the fifth root of
 # the machine epsilon, which balances the five-point stencil's truncation (step^4) against
@@ -651,6 +705,21 @@ def _warm_up_terms():
     return (x, u, chain, g_W, forces, 1.0, *links, np.zeros((nv, nv)), np.zeros(nv))
 
 
+def _warm_up_parts():
+    """Arguments of `_add_actuation`, `_cholesky` and `_solve_and_read` of the warm-up model's
+    types."""
+    x, u, chain, _, forces, sensors, xdot, y = _warm_up_model()
+    n, nv = chain.shape[0], 1
+    R, Jw, Jv = np.zeros((n, 3, 3)), np.zeros((n, 3, nv)), np.zeros((n, 3, nv))
+    w, al, ac = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    M, L, tau = np.eye(nv), np.zeros((nv, nv)), np.zeros(nv)
+    return (
+        (u, forces, R, Jw, Jv, tau),
+        (M, L),
+        (x, np.eye(nv), tau, R, w, al, ac, Jw, Jv, sensors, xdot, y),
+    )
+
+
 def _compile(key, function, warm_up, *, what, fallback, helpers=(), linked=None):
     """`compiled.compiled` into this module's cache; `linked`: {name: the getter of a compiled
     kernel of this module that `function` calls under that name}. None when numba is off or not
@@ -665,6 +734,41 @@ def _compile(key, function, warm_up, *, what, fallback, helpers=(), linked=None)
     )
 
 
+def compiled_actuation():
+    """`_add_actuation` compiled by numba (cached on disk), for the kernels below, or None."""
+    return _compile(
+        "actuation",
+        _add_actuation,
+        lambda: _warm_up_parts()[0],
+        what="the compiled chain model's actuation",
+        fallback="Drake's plant",
+        helpers=(_cross,),
+    )
+
+
+def compiled_cholesky():
+    """`_cholesky` compiled by numba (cached on disk), for the kernels below, or None."""
+    return _compile(
+        "cholesky",
+        _cholesky,
+        lambda: _warm_up_parts()[1],
+        what="the compiled chain model's Cholesky factor",
+        fallback="Drake's plant",
+    )
+
+
+def compiled_solve():
+    """`_solve_and_read` compiled by numba (cached on disk), for the kernels below, or None."""
+    return _compile(
+        "solve",
+        _solve_and_read,
+        lambda: _warm_up_parts()[2],
+        what="the compiled chain model's solve and readings",
+        fallback="Drake's plant",
+        helpers=(_cross, _rotate),
+    )
+
+
 def compiled_chain_terms():
     """`_chain_terms` compiled by numba (cached on disk), which the compiled kernels below call,
     or None when numba is not installed or DRAKE_PFL_NO_NUMBA is set."""
@@ -675,6 +779,7 @@ def compiled_chain_terms():
         what="the compiled chain model",
         fallback="Drake's plant",
         helpers=_HELPERS,
+        linked={"_add_actuation": compiled_actuation},
     )
 
 
@@ -687,8 +792,11 @@ def compiled_model_kernel():
         _warm_up_model,
         what="StateEstimator: the compiled chain model",
         fallback="the model diagram",
-        helpers=_HELPERS,
-        linked={"_chain_terms": compiled_chain_terms},
+        linked={
+            "_chain_terms": compiled_chain_terms,
+            "_cholesky": compiled_cholesky,
+            "_solve_and_read": compiled_solve,
+        },
     )
 
 
@@ -743,7 +851,12 @@ def compiled_basis_kernel():
         _warm_up_basis,
         what="StateEstimator: the compiled Jacobian basis",
         fallback="the AutoDiffXd model diagram",
-        linked={"_model_kernel": compiled_model_kernel},
+        linked={
+            "_chain_terms": compiled_chain_terms,
+            "_cholesky": compiled_cholesky,
+            "_solve_and_read": compiled_solve,
+            "_add_actuation": compiled_actuation,
+        },
     )
 
 

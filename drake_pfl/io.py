@@ -72,34 +72,40 @@ FIGURE_DPI = 150  # every figure file's resolution
 
 
 def save_figure(fig, path) -> None:
-    """`fig` at `path` (its format from the suffix), FIGURE_DPI. A figure with a layout engine
-    (the constrained layout) is laid out once, at FIGURE_DPI, and keeps that layout for every file
-    saved after (see `lay_out`)."""
-    lay_out(fig, FIGURE_DPI)
+    """`fig` at `path` (its format from the suffix), FIGURE_DPI. A PNG of a figure with a layout
+    engine (the constrained layout) is laid out once first (`lay_out`), and the figure keeps that
+    layout for every file saved after it (a PDF beside the PNG then has the PNG's layout)."""
+    if Path(path).suffix == ".png":
+        lay_out(fig, FIGURE_DPI)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=Path(path).suffix.lstrip("."), dpi=FIGURE_DPI)
 
 
 def lay_out(fig, dpi: float) -> None:
-    """Runs `fig`'s layout engine once, with the renderer and resolution its files are drawn at,
-    and removes the engine, so that the positions stay as laid out. `savefig` would otherwise
-    draw the whole figure unrendered before each file, to lay it out (or, with the layout
-    already fixed, to no purpose), then draw it again. A figure without an engine is left
-    as it is."""
+    """Runs `fig`'s layout engine once, with the Agg renderer (a PNG's) at `dpi`, and removes the
+    engine, so that the positions stay as laid out: `savefig` would otherwise draw the whole
+    figure unrendered before each file, to lay it out (or, with the layout already fixed, to no
+    purpose), then draw it again. Left as it is: a figure without an engine, and one shown in a
+    window (a pyplot figure: its canvas and size are the window's). A figure without axes only
+    loses its engine (there is nothing to lay out); like `Figure.draw`, a ValueError of the engine
+    leaves the layout as it was."""
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     engine = fig.get_layout_engine()
-    if engine is None:
+    if engine is None or getattr(fig.canvas, "manager", None) is not None:
         return
-    if not isinstance(fig.canvas, FigureCanvasAgg):
-        FigureCanvasAgg(fig)  # the PNG's renderer (text extents in its pixels)
-    kept_dpi = fig.dpi
-    fig.dpi = dpi
-    try:
-        engine.execute(fig)
-    finally:
-        fig.dpi = kept_dpi
+    if fig.axes:
+        canvas, dpi_kept = fig.canvas, fig.dpi
+        FigureCanvasAgg(fig)  # the PNG's renderer (text extents in its pixels), for the layout only
+        fig.dpi = dpi
+        try:
+            engine.execute(fig)
+        except ValueError:
+            pass
+        finally:
+            fig.dpi = dpi_kept
+            fig.set_canvas(canvas)
     # None, not "none": savefig draws a figure with any engine (even the placeholder that
     # "none" leaves) once unrendered first. The rc settings would choose an engine for None.
     with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):

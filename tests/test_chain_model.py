@@ -351,6 +351,7 @@ def test_the_jacobian_basis_equals_one_wrench_at_a_time_to_the_bit(name):
     expected = _basis_one_wrench_at_a_time(python, x, nu, 1e-3)
     for chain in chains:
         np.testing.assert_array_equal(chain.jacobian_basis(x, nu, 1e-3), expected)
+    assert len(chains) == 2 or compiled_model_kernel() is None
 
 
 def test_unsupported_plants_have_no_chain_model():

@@ -270,6 +270,7 @@ def test_save_figure_draws_once_per_file_at_the_constrained_layout(tmp_path, mon
     draw = Figure.draw
     monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(1) or draw(self, renderer))
     fig = _constrained_figure()
+    canvas = fig.canvas
     save_figure(fig, tmp_path / "ours.png")
     save_figure(fig, tmp_path / "ours.pdf")
     assert len(draws) == 2
@@ -280,7 +281,14 @@ def test_save_figure_draws_once_per_file_at_the_constrained_layout(tmp_path, mon
 
     a, b = (np.asarray(Image.open(tmp_path / f"{n}.png")) for n in ("ours", "reference"))
     assert a.shape == b.shape and (a == b).all()
-    assert (tmp_path / "ours.pdf").read_bytes()[:5] == b"%PDF-"
+    # The PDF beside it keeps the PNG's layout: the bytes of matplotlib's own PDF after that PNG
+    # with the layout fixed (the creation date fixed too).
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")
+    reference.set_layout_engine("none")
+    reference.savefig(tmp_path / "reference.pdf", dpi=FIGURE_DPI)
+    save_figure(fig, tmp_path / "ours_again.pdf")
+    assert (tmp_path / "ours_again.pdf").read_bytes() == (tmp_path / "reference.pdf").read_bytes()
+    assert fig.canvas is canvas  # the layout's Agg canvas was for the layout only
 
 
 def test_save_figure_leaves_a_figure_without_layout_engine_as_it_is(tmp_path):
@@ -294,3 +302,30 @@ def test_save_figure_leaves_a_figure_without_layout_engine_as_it_is(tmp_path):
     save_figure(fig, tmp_path / "plain.png")
     assert fig.get_layout_engine() is None
     np.testing.assert_allclose(ax.get_position().bounds, (0.2, 0.2, 0.5, 0.5))
+
+
+def test_a_pdf_alone_is_laid_out_by_savefig_and_a_window_figure_is_left_alone(tmp_path):
+    """Only a PNG is laid out ahead (with the Agg renderer it is drawn with): a PDF saved alone
+    keeps its engine (savefig lays it out with the PDF renderer), and so does a figure shown in a
+    window (its canvas has a manager)."""
+    from drake_pfl.io import lay_out, save_figure
+
+    fig = _constrained_figure()
+    save_figure(fig, tmp_path / "alone.pdf")
+    assert fig.get_layout_engine() is not None
+    windowed = _constrained_figure()
+    windowed.canvas.manager = object()  # what pyplot's figure manager looks like to lay_out
+    lay_out(windowed, 150)
+    assert windowed.get_layout_engine() is not None
+
+
+def test_a_figure_without_axes_just_loses_its_engine(tmp_path, recwarn):
+    from matplotlib.figure import Figure
+
+    from drake_pfl.io import save_figure
+
+    fig = Figure(layout="constrained")
+    fig.text(0.5, 0.5, "no axes")
+    save_figure(fig, tmp_path / "empty.png")
+    assert fig.get_layout_engine() is None
+    assert not [w for w in recwarn if "layoutgrid" in str(w.message)]

@@ -155,6 +155,10 @@ def test_every_compiled_kernel_is_in_one_workers_share():
 
 
 def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
+    """compile_share calls its chains' getters in order; on two workers a kernel comes after the
+    kernels it links on its own worker, and the Jacobian basis (which links four of the chain
+    model's kernels) comes last on the other one; the controller's mass_bias right after what it
+    links."""
     from drake_pfl.studies import workers
     from drake_pfl.systems import chain_model, pfl_controller, state_estimator, thrusters
 
@@ -162,11 +166,29 @@ def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
     for module in (chain_model, pfl_controller, state_estimator, thrusters):
         for name in dir(module):
             if name.startswith("compiled_"):
-                monkeypatch.setattr(module, name, lambda m=module.__name__, n=name: calls.append((m, n)))
-    workers.compile_share(0, 2)
-    assert [n for _, n in calls] == [n for _, n in workers.KERNEL_CHAINS[0]]
+                monkeypatch.setattr(module, name, lambda n=name: calls.append(n))
+    shares = []
+    for worker in range(2):
+        calls.clear()
+        workers.compile_share(worker, 2)
+        shares.append(list(calls))
+    links = {  # the kernels each one links (drake_pfl/systems/chain_model.py's getters)
+        "compiled_chain_terms": ["compiled_actuation"],
+        "compiled_mass_bias_kernel": ["compiled_chain_terms"],
+        "compiled_model_kernel": ["compiled_chain_terms", "compiled_cholesky", "compiled_solve"],
+        "compiled_predict_kernel": ["compiled_model_kernel"],
+        "compiled_basis_kernel": ["compiled_chain_terms", "compiled_cholesky", "compiled_solve", "compiled_actuation"],
+    }
+    assert sorted(shares[0] + shares[1]) == sorted(n for chain in workers.KERNEL_CHAINS for _, n in chain)
+    for share in shares:
+        for kernel, needed in links.items():
+            if kernel in share:
+                for other in needed:
+                    assert other not in share or share.index(other) < share.index(kernel), (kernel, other)
+    (basis_share,) = [share for share in shares if "compiled_basis_kernel" in share]
+    assert basis_share[-1] == "compiled_basis_kernel" and "compiled_chain_terms" not in basis_share
+    chain_share = shares[0] if "compiled_chain_terms" in shares[0] else shares[1]
+    assert chain_share.index("compiled_mass_bias_kernel") <= chain_share.index("compiled_model_kernel")
     calls.clear()
     workers.compile_share(3, 2)  # a worker started again takes a share too
-    assert sorted(calls) == sorted(
-        (f"drake_pfl.systems.{m}", n) for c in workers.kernel_shares(2)[1] for m, n in workers.KERNEL_CHAINS[c]
-    )
+    assert calls == shares[1]

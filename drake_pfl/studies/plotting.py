@@ -1,7 +1,10 @@
 """Figures in the style of the paper (matplotlib, written whole).
 
 Figures are `matplotlib.figure.Figure` objects drawn inside a style context: importing this
-module selects no backend and changes no global setting.
+module selects no backend and changes no global setting. Each plot function saves its figure (PNG
+and PDF, `_save`) and returns it laid out: its layout engine is removed once the PNG is laid out
+(drake_pfl/io.py, `lay_out`), so a caller who resizes it sets `fig.set_layout_engine("constrained")`
+again first.
 """
 
 import functools

@@ -11,32 +11,38 @@ import sys
 import threading
 import time
 
-# The numba kernels, as chains that compile in order (a kernel after those it calls), with their
+# The numba kernels, as chains that compile in order (a kernel after those it links), with their
 # compile times from scratch on the 2-core machine of docs/performance.md [s]. A worker that
 # compiles a chain writes it to numba's on-disk cache; the others load it from there (about 0.1 s
-# a kernel) instead of compiling it too.
+# a kernel) instead of compiling it too. The chain model's kernels come first with the controller's
+# (mass_bias: every task's controller takes it up after 2000 samples) and the estimator's model;
+# its Jacobian basis, which links four of them, is a chain of its own that `kernel_shares` puts
+# last in its worker's share, so that on two workers the other worker compiles it once those four
+# are in the cache.
 KERNEL_CHAINS = (
-    (("chain_model", "compiled_actuation"), ("chain_model", "compiled_cholesky"), ("chain_model", "compiled_solve"),
-     ("chain_model", "compiled_chain_terms"), ("chain_model", "compiled_model_kernel"),
-     ("chain_model", "compiled_predict_kernel"), ("chain_model", "compiled_basis_kernel"),
-     ("chain_model", "compiled_mass_bias_kernel")),
+    (("chain_model", "compiled_actuation"), ("chain_model", "compiled_chain_terms"),
+     ("chain_model", "compiled_cholesky"), ("chain_model", "compiled_solve"),
+     ("chain_model", "compiled_mass_bias_kernel"), ("chain_model", "compiled_model_kernel"),
+     ("chain_model", "compiled_predict_kernel")),
     (("state_estimator", "compiled_ekf_kernel"),),
     (("chain_model", "compiled_drag_kernel"),),
     (("pfl_controller", "compiled_kernel_3_2"),),
     (("thrusters", "compiled_closed_form"),),
+    (("chain_model", "compiled_basis_kernel"),),
 )  # fmt: skip
-KERNEL_CHAIN_SECONDS = (12.8, 3.2, 3.0, 2.3, 1.3)
+KERNEL_CHAIN_SECONDS = (9.4, 2.8, 2.1, 2.1, 0.9, 1.7)
 
 
 def kernel_shares(count: int) -> list[list[int]]:
     """The chains of KERNEL_CHAINS (indices) for each of `count` workers: the longest first, each
-    to the worker with the least so far."""
+    to the worker with the least so far; each share in the order of KERNEL_CHAINS (a chain that
+    links another's kernels after it)."""
     shares, loads = [[] for _ in range(count)], [0.0] * count
     for chain in sorted(range(len(KERNEL_CHAINS)), key=lambda i: -KERNEL_CHAIN_SECONDS[i]):
         worker = loads.index(min(loads))
         shares[worker].append(chain)
         loads[worker] += KERNEL_CHAIN_SECONDS[chain]
-    return shares
+    return [sorted(share) for share in shares]
 
 
 def compile_share(worker: int, count: int) -> None:

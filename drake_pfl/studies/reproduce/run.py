@@ -283,7 +283,7 @@ def reproduce(
         for name, args in tasks:
             store(name, _task(*args, meshcat=meshcat, progress=progress))
     else:
-        _run_on_workers(tasks, min(jobs, len(tasks)), progress, store, compile_kernels=not quick)
+        _run_on_workers(tasks, min(jobs, len(tasks)), progress, store)
     claims, runs, table_rows, dropped = [], [], [], []
     for name in names:
         stored = finished[name]
@@ -389,15 +389,13 @@ BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THR
 def _worker_init(progress_queue, parent_pid: int, started, count: int) -> None:
     """A worker leaves Ctrl-C to the parent, ends with it, reports progress through the queue and
     compiles its share of the numba kernels (`compile_share`: the `started`-th of `count`
-    workers; none if `count` is 0), which every worker's tasks need."""
+    workers), which every worker's tasks need."""
     global _progress_queue
     bind_to_parent(parent_pid)
     _progress_queue = progress_queue
     with started.get_lock():
         worker = started.value
         started.value += 1
-    if count == 0:
-        return
     try:
         compile_share(worker, count)
     except Exception as e:  # a worker whose initializer raises would be started again and again
@@ -413,13 +411,13 @@ def _worker_task(*args) -> dict:
         _progress_queue.put(("done", args[1]))
 
 
-def _run_on_workers(tasks, jobs: int, progress, store, *, compile_kernels: bool = True) -> None:
+def _run_on_workers(tasks, jobs: int, progress, store) -> None:
     """Runs `tasks` [(name, args of _task)] on `jobs` spawned worker processes, longest first,
     relaying their progress lines, and `store(name, result)` as each finishes (after its last
     line). A worker's error is raised here once every other finished task is stored (the
     workers still running are stopped); so is a worker process that dies (WorkerDied: no pool
-    would ever finish its task) and a Ctrl-C. `compile_kernels`: each worker first compiles its
-    share of the numba kernels (`compile_share`; a quick run's short runs may need none)."""
+    would ever finish its task) and a Ctrl-C. Each worker first compiles its share of the numba
+    kernels (`compile_share`): every task's runs take them up after 2000 samples (2 s)."""
     order = sorted(tasks, key=lambda task: -_TYPICAL_SECONDS.get(task[0], 20))
     context = multiprocessing.get_context("spawn")
     # One BLAS thread per worker (the workers are the parallelism), unless the user set them.
@@ -429,8 +427,7 @@ def _run_on_workers(tasks, jobs: int, progress, store, *, compile_kernels: bool 
         with sigint_held() as caught:  # the workers (and the queue's helper) are born with SIGINT ignored
             progress_queue = context.Queue()
             started = context.Value("i", 0)
-            share_of = jobs if compile_kernels else 0
-            args = (progress_queue, os.getpid(), started, share_of)
+            args = (progress_queue, os.getpid(), started, jobs)
             pool = context.Pool(jobs, initializer=_worker_init, initargs=args)
             workers = [p for p in multiprocessing.active_children() if p.name.startswith("SpawnPoolWorker")]
     finally:

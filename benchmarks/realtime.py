@@ -35,7 +35,8 @@ state difference over the run. `--profile N` prints the N most expensive functio
 (cProfile, by own time) of one simulate() run. Also the same case A on estimated state
 (diagrams/case_a_estimated.yaml: simulated IMUs and the EKF in the loop), the estimator's
 cost per step and its model's per call (f and h through the model diagram and on the compiled
-chain model), and the estimated loop's floor: the same loop fed back through a no-op estimator
+chain model, and the chain model's fused prediction: Heun's step and h in one call, what the
+estimator calls once per sample), and the estimated loop's floor: the same loop fed back through a no-op estimator
 (`NoOpEstimator`: it evaluates the IMUs' readings and the wrench at each sample, as the EKF does,
 and holds the true state), with and without the sensor noise, unless --no-estimated.
 """

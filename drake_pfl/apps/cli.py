@@ -320,8 +320,8 @@ def make_parser() -> argparse.ArgumentParser:
         "crane/ (crane.md, crane.csv, crane.png, crane_swing.png) and per scenario poles.png, eigenvalues.png, "
         "comparison.png, key.json and a folder per controller with its run (with --meshcat also meshcat.html). The "
         "scenarios run on one worker process per core (--jobs); a full run takes about 2.5 minutes on two idle "
-        "cores (the first after installing compiles the numba kernels too); --quick runs 10 s instead of 30 s "
-        "and leaves out the claims that need the full run; a rerun reuses "
+        "cores, a little more the first time after installing (it compiles the numba kernels); --quick runs "
+        "10 s instead of 30 s and leaves out the claims that need the full run; a rerun reuses "
         "every scenario whose inputs (scenario, package version and source, options) did not change. It starts no "
         "server unless --meshcat is given.",
     )

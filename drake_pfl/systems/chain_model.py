@@ -843,8 +843,9 @@ def _warm_up_basis():
 
 
 def compiled_basis_kernel():
-    """`_basis_kernel` compiled by numba (cached on disk), calling the compiled `_model_kernel`,
-    or None (then the Jacobians stay on the AutoDiffXd model diagram)."""
+    """`_basis_kernel` compiled by numba (cached on disk), calling the compiled `_chain_terms`,
+    `_cholesky`, `_solve_and_read` and `_add_actuation`, or None (then the Jacobians stay on the
+    AutoDiffXd model diagram)."""
     return _compile(
         "basis",
         _basis_kernel,

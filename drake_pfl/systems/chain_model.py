@@ -734,39 +734,32 @@ def _compile(key, function, warm_up, *, what, fallback, helpers=(), linked=None)
     )
 
 
-def compiled_actuation():
-    """`_add_actuation` compiled by numba (cached on disk), for the kernels below, or None."""
+def _compiled_part(key, function, index, what, helpers=()):
+    """One of the parts `_chain_terms`, `_model_kernel` and `_basis_kernel` link, compiled by
+    numba (cached on disk) on the `index`-th arguments of `_warm_up_parts`, or None."""
     return _compile(
-        "actuation",
-        _add_actuation,
-        lambda: _warm_up_parts()[0],
-        what="the compiled chain model's actuation",
+        key,
+        function,
+        lambda: _warm_up_parts()[index],
+        what=f"the compiled chain model's {what}",
         fallback="Drake's plant",
-        helpers=(_cross,),
+        helpers=helpers,
     )
+
+
+def compiled_actuation():
+    """`_add_actuation` compiled, for the kernels below, or None."""
+    return _compiled_part("actuation", _add_actuation, 0, "actuation", helpers=(_cross,))
 
 
 def compiled_cholesky():
-    """`_cholesky` compiled by numba (cached on disk), for the kernels below, or None."""
-    return _compile(
-        "cholesky",
-        _cholesky,
-        lambda: _warm_up_parts()[1],
-        what="the compiled chain model's Cholesky factor",
-        fallback="Drake's plant",
-    )
+    """`_cholesky` compiled, for the kernels below, or None."""
+    return _compiled_part("cholesky", _cholesky, 1, "Cholesky factor")
 
 
 def compiled_solve():
-    """`_solve_and_read` compiled by numba (cached on disk), for the kernels below, or None."""
-    return _compile(
-        "solve",
-        _solve_and_read,
-        lambda: _warm_up_parts()[2],
-        what="the compiled chain model's solve and readings",
-        fallback="Drake's plant",
-        helpers=(_cross, _rotate),
-    )
+    """`_solve_and_read` compiled, for the kernels below, or None."""
+    return _compiled_part("solve", _solve_and_read, 2, "solve and readings", helpers=(_cross, _rotate))
 
 
 def compiled_chain_terms():

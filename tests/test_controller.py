@@ -455,10 +455,13 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     for x, x_ref in random_states(5, 200, seed=41 + len(mode) + compensation):
         x[2] = x[2] * 3.0  # wrapped yaw errors too
         M, h = chain.mass_and_bias(x)
-        expected, ok = kernel(M, h if compensation else np.zeros(5), x, x_ref, x.item(position), jacobian, gains,
-                              wrap, coupling, max_cond)  # fmt: skip
-        assert ok
+        expected = np.full(3, np.nan)
+        assert kernel(M, h if compensation else np.zeros(5), x, x_ref, x.item(position), jacobian, gains,
+                      wrap, coupling, max_cond, expected)  # fmt: skip
         np.testing.assert_array_equal(controller._calc_wrench_compiled(x, x_ref), expected)
+        out = np.full(3, np.nan)
+        assert controller._calc_wrench_compiled(x, x_ref, out=out) is out
+        np.testing.assert_array_equal(out, expected)
     assert len(kernel.signatures) == signatures
     strict = PflController("suspended_platform", dataclasses.replace(params, max_condition_number=1.0), period=1e-3)
     assert strict.use_compiled_kernel() and strict.evaluates_chain_model()
@@ -469,14 +472,31 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     controller.get_reference_input_port().FixValue(context, x_ref)
     calls = []
     compiled_path = controller._calc_wrench_compiled
-    controller._calc_wrench_compiled = lambda *a: calls.append(a) or compiled_path(*a)
+    controller._calc_wrench_compiled = lambda *a, **k: calls.append((a, k)) or compiled_path(*a, **k)
     updated = controller.EvalUniquePeriodicDiscreteUpdate(context).value(0)
-    assert len(calls) == 1 and len(calls[0]) == 2  # (x, x_ref): no base acceleration
+    ((args, kwargs),) = calls
+    assert len(args) == 2 and set(kwargs) == {"out"}  # (x, x_ref): no base acceleration, into the new state
     np.testing.assert_array_equal(updated, compiled_path(x, x_ref))
+    # A kernel that refuses after writing into the state's vector: the Python path's wrench is
+    # the new state.
+    controller._calc_wrench_compiled = compiled_path
+    kernel_args = controller._compiled_args
+
+    def refusing(*args):
+        args[-1][:] = np.nan
+        return False
+
+    controller._compiled = refusing
+    controller.get_state_input_port().FixValue(context, x)  # out of date: the update is cached
+    updated = controller.EvalUniquePeriodicDiscreteUpdate(context).value(0)
+    np.testing.assert_array_equal(updated, controller._calc_wrench_python(x, x_ref))
+    controller._compiled = kernel
+    assert controller._compiled_args is kernel_args
+    controller._calc_wrench_compiled = lambda *a, **k: calls.append((a, k)) or compiled_path(*a, **k)
     a_W = np.array([0.5, -1.0, 0.2])
     controller.get_base_acceleration_input_port().FixValue(context, a_W)
     updated = controller.EvalUniquePeriodicDiscreteUpdate(context).value(0)
-    assert len(calls) == 2 and np.array_equal(calls[1][2], a_W)  # through CalcWrench, with a_W
+    assert len(calls) == 2 and np.array_equal(calls[1][0][2], a_W)  # through CalcWrench, with a_W
     np.testing.assert_array_equal(updated, compiled_path(x, x_ref, a_W))
 
 

@@ -337,9 +337,13 @@ def test_compiled_allocation_equals_the_python_float_path(min_thrust, monkeypatc
     monkeypatch.undo()
     monkeypatch.setattr(thrusters, "COMPILE_AFTER_CALLS", 2)
     allocation = ThrustAllocation(MECHANISM.name, config)
+    x = np.concatenate((rng.uniform(-4.0, 4.0, 5), rng.normal(0.0, 1.0, 5)))
     for k in range(4):
         assert allocation.evaluates_compiled() == (k >= 2)
-        allocation.CalcThrustCommand(wrenches[k], np.zeros(10))
+        # `out`, on either path: the thrusts written into it, and it returned
+        out = np.full(4, np.nan)
+        assert allocation.CalcThrustCommand(wrenches[k], x, out=out) is out
+        assert np.abs(out - allocation._thrust_command_python(wrenches[k], x)).max() <= 1e-13 * config.max_thrust
 
 
 # Motors and the diagram.

@@ -181,17 +181,18 @@ def _norm1_3(A):
 
 # The lean kernel of n_y = 3, n_c = 2 compiled (numba, when installed): the arithmetic of
 # `_lean_3_2` (same operations in the same order, so the same floats), J_y from the fitted closed
-# form, the state error and the PD terms, for the common case only: it reports `ok` = False
-# (then the Python path decides, refuses or acts exactly as before) when an input or the wrench
-# is not finite or either condition figure (the bound for Lambda_y^-1) is above the threshold.
+# form, the state error and the PD terms, for the common case only. It writes the wrench into u
+# (3,) and returns True; it returns False (then the Python path decides, refuses or acts exactly
+# as before, and u holds nothing to use) when an input or the wrench is not finite or either
+# condition figure (the bound for Lambda_y^-1) is above the threshold. Writing into the caller's
+# u, not returning a new array, spares numba's boxing of one (about 1 us a call).
 # Compiled when first taken up and cached on disk (docs/performance.md: several seconds once,
 # about 1 s per process from the cache with numba's import; 15 % of a 30 s case A run saved).
-def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):  # pragma: no cover (compiled)
+def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond, u):  # pragma: no cover (compiled)
     e0, e1, e2, e3, e4 = x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3], x[4] - x_ref[4]
     e5, e6, e7, e8, e9 = x[5] - x_ref[5], x[6] - x_ref[6], x[7] - x_ref[7], x[8] - x_ref[8], x[9] - x_ref[9]
-    u = np.empty(3)
     if not math.isfinite(e0 + e1 + e2 + e3 + e4 + e5 + e6 + e7 + e8 + e9):
-        return u, False
+        return False
     for i in wrap:  # the yaw errors into [-pi, pi] (q only: i < 5)
         if i == 0:
             e0 -= _TWO_PI * round(e0 / _TWO_PI)
@@ -235,7 +236,7 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
     m40, m41, m42, m43, m44 = M[4, 0], M[4, 1], M[4, 2], M[4, 3], M[4, 4]
     det = m33 * m44 - m34 * m43
     if det == 0.0:
-        return u, False
+        return False
     r = 1.0 / det
     i00, i01, i10, i11 = m44 * r, -m34 * r, -m43 * r, m33 * r
     p00, p01, p02 = i00 * m30 + i01 * m40, i00 * m31 + i01 * m41, i00 * m32 + i01 * m42
@@ -248,7 +249,7 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
     a0, a3, a6 = s4 * s8 - s5 * s7, s5 * s6 - s3 * s8, s3 * s7 - s4 * s6
     det_S = s0 * a0 + s1 * a3 + s2 * a6
     if det_J == 0.0 or det_S == 0.0:
-        return u, False
+        return False
     r = 1.0 / det_J
     k0, k1, k2 = (j4 * j8 - j5 * j7) * r, (j2 * j7 - j1 * j8) * r, (j1 * j5 - j2 * j4) * r
     k3, k4, k5 = (j5 * j6 - j3 * j8) * r, (j0 * j8 - j2 * j6) * r, (j2 * j3 - j0 * j5) * r
@@ -264,16 +265,16 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
         * max(abs(s0) + abs(s3) + abs(s6), abs(s1) + abs(s4) + abs(s7), abs(s2) + abs(s5) + abs(s8))
     )
     if not cond <= max_cond:
-        return u, False
+        return False
     a, b, cc, d = -p00, -p01, -p10, -p11
     det = a * d - b * cc
     if det == 0.0:
-        return u, False
+        return False
     r = 1.0 / det
     g00, g01, g10, g11 = d * r, -b * r, -cc * r, a * r
     cond = max(abs(a) + abs(cc), abs(b) + abs(d)) * max(abs(g00) + abs(g10), abs(g01) + abs(g11))
     if not cond <= max_cond:
-        return u, False
+        return False
     h0, h1, h2, h3, h4 = h[0], h[1], h[2], h[3], h[4]
     c0, c1 = i00 * h3 + i01 * h4, i10 * h3 + i11 * h4
     w0, w1 = c0 + pc0, c1 + pc1
@@ -291,7 +292,7 @@ def _kernel_3_2(M, h, x, x_ref, q_j, jacobian, gains, wrap, coupling, max_cond):
     u[0] = k0 * b0 + k3 * b1 + k6 * b2 + y0
     u[1] = k1 * b0 + k4 * b1 + k7 * b2 + y1
     u[2] = k2 * b0 + k5 * b1 + k8 * b2 + y2
-    return u, math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
+    return math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
 
 
 _COMPILED = {}  # "3_2": the compiled _kernel_3_2, or None without numba
@@ -303,7 +304,7 @@ COMPILE_AFTER_CALLS = compiled.COMPILE_AFTER_CALLS
 def _warm_up_3_2():
     M = np.asfortranarray(np.eye(5))  # CalcMassMatrix's layout
     x, gains, wrap = np.zeros(10), np.ones(10), np.zeros(1, dtype=np.int64)
-    return M, np.zeros(5), x, x, 0.0, np.zeros((3, 9)), gains, wrap, True, 1.0
+    return M, np.zeros(5), x, x, 0.0, np.zeros((3, 9)), gains, wrap, True, 1.0, np.empty(3)
 
 
 def compiled_kernel_3_2():
@@ -722,9 +723,11 @@ def PflController_(T):
             the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""
             return self._lean and self._compiled is not None
 
-        def _calc_wrench_compiled(self, x, x_ref, a_W=None):
+        def _calc_wrench_compiled(self, x, x_ref, a_W=None, out=None):
             """The lean path's compiled kernel; the Python lean path whenever the kernel does
-            not vouch for its wrench (a refusal, a non-finite value: the same decisions)."""
+            not vouch for its wrench (a refusal, a non-finite value: the same decisions).
+            `out`: a float array (3,) for the kernel to write the wrench into (and return), in
+            place of a new one; the Python path returns its own."""
             if not math.isfinite(sum(x.tolist())):  # the plant refuses a non-finite state
                 return self._calc_wrench_python(x, x_ref, a_W)
             chain = self._chain
@@ -750,8 +753,8 @@ def PflController_(T):
                 else:
                     h = self._zeros_h
             position, jacobian, gains, wrap, coupling, max_cond = self._compiled_args
-            u, ok = self._compiled(M, h, x, x_ref, x.item(position), jacobian, gains, wrap, coupling, max_cond)
-            if ok:
+            u = np.empty(3) if out is None else out
+            if self._compiled(M, h, x, x_ref, x.item(position), jacobian, gains, wrap, coupling, max_cond, u):
                 return u
             return self._calc_wrench_python(x, x_ref, a_W)
 
@@ -924,12 +927,21 @@ def PflController_(T):
             x_ref = self._reference_port.Eval(context)
             fed = self._base_acceleration_port.HasValue(context)
             if self._chain is not None and not fed:  # the common case, compiled, in the fewest calls
-                u = self._calc_wrench_compiled(x, x_ref)
+                # The kernel writes into the new state's own vector (a float array in place).
+                u = discrete_state.get_mutable_value(self._wrench_index)
+                w = self._calc_wrench_compiled(x, x_ref, out=u)
+                if w is not u:  # the Python path's wrench
+                    u[:] = w
             else:
                 u = self.CalcWrench(x, x_ref, self._base_acceleration_port.Eval(context) if fed else None)
-            discrete_state.set_value(self._wrench_index, u)
+                discrete_state.set_value(self._wrench_index, u)
             if self._allocation is not None:
-                discrete_state.set_value(self._thrust_command_index, self._allocation.CalcThrustCommand(u, x))
+                if T is float:
+                    self._allocation.CalcThrustCommand(
+                        u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
+                    )
+                else:
+                    discrete_state.set_value(self._thrust_command_index, self._allocation.CalcThrustCommand(u, x))
 
     return Impl
 

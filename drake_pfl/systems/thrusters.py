@@ -209,9 +209,10 @@ def _zero_wrench_margin(B, f_min, f_max) -> float:
 
 # The four-thruster closed form with the yaw rotation, compiled (numba, when installed): the
 # operations of `ThrustAllocation._thrust_command_floats` and `ThrustAllocator.closed_form_floats`
-# (with `_largest_scale`) in the same order, so the same floats. Compiled when first taken up and
-# cached on disk (docs/performance.md).
-def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max):  # pragma: no cover
+# (with `_largest_scale`) in the same order, so the same floats, written into f (4,): a caller's
+# array, not a new one, which spares numba's boxing of a returned array (about 1 us a call).
+# Compiled when first taken up and cached on disk (docs/performance.md).
+def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f):  # pragma: no cover
     c, s = math.cos(angle), math.sin(angle)
     fx, fy, tz = u[0], u[1], u[2]
     fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]
@@ -249,13 +250,11 @@ def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, 
             for i in range(4):
                 P[i] = T[i] + scale * R[i]
         lo = max(low[0] - P[0], low[1] - P[1], low[2] - P[2], low[3] - P[3])
-    f = np.empty(4)
     for i in range(4):
         f[i] = nvec[i] * (P[i] + lo)
     if min(f[0], f[1], f[2], f[3]) < f_min or max(f[0], f[1], f[2], f[3]) > f_max:  # only round-off
         for i in range(4):
             f[i] = min(max(f[i], f_min), f_max)
-    return f
 
 
 _COMPILED = {}  # "closed_form": the compiled _closed_form_kernel, or None without numba
@@ -265,7 +264,7 @@ COMPILE_AFTER_CALLS = compiled.COMPILE_AFTER_CALLS
 
 
 def _warm_up_closed_form():
-    return np.zeros(3), 0.0, np.zeros((4, 3)), np.zeros(4), np.ones(4), np.ones(4), -1.0, 1.0, 0.0, 1.0
+    return np.zeros(3), 0.0, np.zeros((4, 3)), np.zeros(4), np.ones(4), np.ones(4), -1.0, 1.0, 0.0, 1.0, np.empty(4)
 
 
 def compiled_closed_form():
@@ -686,10 +685,11 @@ def ThrustAllocation_(T):
                 w[k] = value
             return w
 
-        def CalcThrustCommand(self, u, x):
-            """The thrusts for u (frame C) at the state x."""
+        def CalcThrustCommand(self, u, x, out=None):
+            """The thrusts for u (frame C) at the state x. `out` (float only): a float array
+            (num_thrusters,) to write them into and return, in place of a new one."""
             if T is float:
-                return self._thrust_command_floats(np.asarray(u, dtype=float), np.asarray(x, dtype=float))
+                return self._thrust_command_floats(np.asarray(u, dtype=float), np.asarray(x, dtype=float), out)
             u3 = self._E @ u
             R_PC = self.CalcR_PC(x[: self._n])
             u_P = np.concatenate((R_PC @ u3[:2], u3[2:]))
@@ -721,16 +721,22 @@ def ThrustAllocation_(T):
                     self._compiled = kernel
             return self.evaluates_compiled()
 
-        def _thrust_command_floats(self, u, x):
-            """CalcThrustCommand's float path for float arrays u and x."""
+        def _thrust_command_floats(self, u, x, out=None):
+            """CalcThrustCommand's float path for float arrays u and x (into `out` if given)."""
             countdown = self._compile_countdown
             if countdown is not None and countdown.due():
                 self.use_compiled_kernel()
             if self._compiled is not None:
                 yaw = self._yaw
                 angle = yaw.offset if yaw.position is None else yaw.offset + yaw.sign * x.item(yaw.position)
-                return self._compiled(u, angle, *self._compiled_args)
-            return self._thrust_command_python(u, x)
+                f = np.empty(4) if out is None else out
+                self._compiled(u, angle, *self._compiled_args, f)
+                return f
+            f = self._thrust_command_python(u, x)
+            if out is None:
+                return f
+            out[:] = f
+            return out
 
         def _thrust_command_python(self, u, x):
             c, s = self._cos_sin_PC(x)

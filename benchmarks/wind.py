@@ -15,12 +15,16 @@ change of the plant's state so that nothing is cached; CPU time: the machine may
   derivatives     the time derivatives of case A's sampled diagram (diagrams/case_a.yaml):
                   calm, and with a steady 6 m/s wind (as benchmarks/campaign.py) by the
                   generalized-force drag and by the spatial-force one, and windy / calm: what
-                  bounds a windy campaign against a calm one (three evaluations per RK3 step)
+                  bounds a windy campaign against a calm one (three evaluations per RK3 step);
+                  and the floor of any drag that is a Python system evaluated at every
+                  derivative evaluation: `TrivialDrag` in the drag's place (reads the plant's
+                  state and the wind, writes zeros)
 
 with the machine and its load average before and after (benchmarks/machine_info.py).
 """
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 import time
@@ -28,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 from machine_info import load_average, machine
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from drake_pfl import builder as builder_module
 from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
 from drake_pfl.model import get_mechanism, make_plant
 from drake_pfl.scenario import load_scenario
@@ -42,6 +47,43 @@ from test_wind import SpatialForceDrag, spatial_force_drag_in_the_builder  # noq
 
 WIND_W = np.array([6.0, 0.0, 0.0])  # [m/s]
 REPEATS = 5
+
+
+class TrivialDrag(LeafSystem):
+    """The floor of a drag in Python: AerodynamicDrag's ports (state, wind_velocity_W in;
+    generalized_forces out), its output reading both inputs and writing zeros."""
+
+    def __init__(self, plant, config):
+        super().__init__()
+        self._state = self.DeclareVectorInputPort("state", plant.num_positions() + plant.num_velocities())
+        self._wind = self.DeclareVectorInputPort("wind_velocity_W", 3)
+        self._zeros = np.zeros(plant.num_velocities())
+        self._output = self.DeclareVectorOutputPort("generalized_forces", plant.num_velocities(), self._Calc)
+
+    def get_state_input_port(self):
+        return self._state
+
+    def get_wind_input_port(self):
+        return self._wind
+
+    def get_generalized_forces_output_port(self):
+        return self._output
+
+    def _Calc(self, context, output):
+        self._state.Eval(context)
+        self._wind.Eval(context)
+        output.SetFromVector(self._zeros)
+
+
+@contextlib.contextmanager
+def trivial_drag_in_the_builder():
+    """Within it, the builder's AddWind adds TrivialDrag in place of AerodynamicDrag."""
+    drag = builder_module.AerodynamicDrag
+    builder_module.AerodynamicDrag = TrivialDrag
+    try:
+        yield
+    finally:
+        builder_module.AerodynamicDrag = drag
 
 
 def per_call_us(step, calls: int) -> float:
@@ -113,6 +155,8 @@ def derivatives(calls: int) -> dict[str, float]:
     diagrams = {"calm": MakeSuspendedPlatformDiagram(calm), "windy": MakeSuspendedPlatformDiagram(windy)}
     with spatial_force_drag_in_the_builder():
         diagrams["windy, spatial forces (before)"] = MakeSuspendedPlatformDiagram(windy)
+    with trivial_drag_in_the_builder():
+        diagrams["floor: windy, a trivial Python drag"] = MakeSuspendedPlatformDiagram(windy)
     rng = np.random.default_rng(1)
     results = {}
     for name, diagram in diagrams.items():

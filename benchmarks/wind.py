@@ -1,7 +1,7 @@
 """The drag's cost per evaluation: the generalized-force drag against the spatial-force one it
 replaced (kept in tests/test_wind.py as `SpatialForceDrag`, the reference of its tests).
 
-    python benchmarks/wind.py [--calls 20000]
+    python benchmarks/wind.py [--calls 20000] [--rounds 4]
 
 Printed, in microseconds per call (the least CPU time of 5 repeats of --calls calls, each after a
 change of the plant's state so that nothing is cached; CPU time: the machine may be shared):
@@ -19,6 +19,10 @@ change of the plant's state so that nothing is cached; CPU time: the machine may
                   and the floor of any drag that is a Python system evaluated at every
                   derivative evaluation: `TrivialDrag` in the drag's place (reads the plant's
                   state and the wind, writes zeros)
+  runs            the closed loop's CPU time per sample (`advance`, the same as a campaign's
+                  run) of case A calm, windy with the trivial drag and windy with the drag,
+                  --rounds rounds alternated; the medians of the rounds' ratios to calm (the
+                  target of issue 10: a windy run at most 1.3 x a calm one)
 
 with the machine and its load average before and after (benchmarks/machine_info.py).
 """
@@ -39,6 +43,7 @@ from drake_pfl import builder as builder_module
 from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
 from drake_pfl.model import get_mechanism, make_plant
 from drake_pfl.scenario import load_scenario
+from drake_pfl.studies.simulate import advance, build_run
 from drake_pfl.systems.wind import AerodynamicDrag, WindConfig, WindWindow
 
 REPO = Path(__file__).resolve().parent.parent
@@ -176,9 +181,40 @@ def derivatives(calls: int) -> dict[str, float]:
     return results
 
 
+def runs(rounds: int, start: float = 2.5, end: float = 8.5) -> dict[str, list[float]]:
+    """{name: [CPU us per sample of each round]} of `advance` from `start` to `end` s (past the
+    kernels' take-up) of case A calm, windy with TrivialDrag and windy with the drag."""
+    calm = load_scenario(REPO / "diagrams" / "case_a.yaml")
+    windy = dataclasses.replace(
+        calm, wind=WindConfig(windows=[WindWindow(start=0.0, end=calm.duration + 1.0, velocity=list(WIND_W))])
+    )
+
+    def trivial():
+        with trivial_drag_in_the_builder():
+            return build_run(windy)
+
+    builds = {
+        "calm": lambda: build_run(calm),
+        "floor: a trivial Python drag": trivial,
+        "windy": lambda: build_run(windy),
+    }
+    results = {name: [] for name in builds}
+    for r in range(rounds):
+        for name in list(builds) if r % 2 == 0 else list(builds)[::-1]:
+            run = builds[name]()
+            advance(run, start)
+            cpu = time.process_time()
+            outcome = advance(run, end)
+            if outcome.outcome != "completed":
+                raise SystemExit(f"{name}: {outcome.outcome}: {outcome.reason}")
+            results[name].append(1e6 * (time.process_time() - cpu) / ((end - start) * calm.controller.rate_hz))
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--calls", type=int, default=20000)
+    parser.add_argument("--rounds", type=int, default=4)
     args = parser.parse_args()
     print(machine())
     print(f"load average before: {load_average()}")
@@ -188,7 +224,12 @@ def main() -> None:
     print("\ncase A's time derivatives, us per evaluation:")
     d = derivatives(args.calls)
     for name, us in d.items():
-        print(f"  {name:32s} {us:7.2f}   ({us / d['calm']:.2f} x calm)")
+        print(f"  {name:40s} {us:7.2f}   ({us / d['calm']:.2f} x calm)")
+    print(f"\ncase A's closed loop (advance 2.5 -> 8.5 s), CPU us per sample, {args.rounds} rounds alternated:")
+    r = runs(args.rounds)
+    for name, values in r.items():
+        ratio = np.median(np.array(values) / np.array(r["calm"]))
+        print(f"  {name:40s} {np.median(values):7.1f}   (median ratio {ratio:.2f} x calm; target windy <= 1.3)")
     print(f"load average after: {load_average()}")
 
 

@@ -16,13 +16,16 @@ change of the plant's state so that nothing is cached; CPU time: the machine may
                   calm, and with a steady 6 m/s wind (as benchmarks/campaign.py) by the
                   generalized-force drag and by the spatial-force one, and windy / calm: what
                   bounds a windy campaign against a calm one (three evaluations per RK3 step);
-                  and the floor of any drag that is a Python system evaluated at every
-                  derivative evaluation: `TrivialDrag` in the drag's place (reads the plant's
-                  state and the wind, writes zeros)
-  runs            the closed loop's CPU time per sample (`advance`, the same as a campaign's
-                  run) of case A calm, windy with the trivial drag and windy with the drag,
-                  --rounds rounds alternated; the medians of the rounds' ratios to calm (the
-                  target of issue 10: a windy run at most 1.3 x a calm one)
+                  and two floors of a drag that is a Python system evaluated at every
+                  derivative evaluation: `TrivialDrag` in the drag's place (its structure: the
+                  Multiplexer of state and wind into one Python call that evaluates its input
+                  and writes zeros), and the same call on the plant's state alone with no wind
+                  source (the least any drag in Python costs)
+  runs            the closed loop's CPU time per sample (`advance` from 2.5 s to 8.5 s, after
+                  an `advance` to 2.5 s: the second call initializes the simulator again, as
+                  every call does) of case A calm, windy with the two floors and windy with the
+                  drag, --rounds rounds alternated; the medians of the rounds' ratios to calm
+                  (the target of issue 10: a windy run at most 1.3 x a calm one)
 
 with the machine and its load average before and after (benchmarks/machine_info.py).
 """
@@ -36,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 from machine_info import load_average, machine
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from drake_pfl import builder as builder_module
 from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
@@ -54,41 +57,70 @@ WIND_W = np.array([6.0, 0.0, 0.0])  # [m/s]
 REPEATS = 5
 
 
-class TrivialDrag(LeafSystem):
-    """The floor of a drag in Python: AerodynamicDrag's ports (state, wind_velocity_W in;
-    generalized_forces out), its output reading both inputs and writing zeros."""
+class _TrivialForces(LeafSystem):
+    """A drag's Python call with no arithmetic: one vector input (`u`) evaluated, zeros written
+    into the output (`generalized_forces`, as the compiled drag writes into it)."""
+
+    def __init__(self, size: int, nv: int):
+        super().__init__()
+        self._input = self.DeclareVectorInputPort("u", size)
+        self.DeclareVectorOutputPort("generalized_forces", nv, self._CalcGeneralizedForces)
+
+    def _CalcGeneralizedForces(self, context, output):
+        self._input.Eval(context)
+        output.get_mutable_value().fill(0.0)
+
+
+class TrivialDrag(Diagram):
+    """The floor of AerodynamicDrag: the same structure (a Multiplexer joining the plant's state
+    and the wind into one Python leaf, ports `state`, `wind_velocity_W`, `generalized_forces`)
+    with a leaf that evaluates its input and writes zeros (`_TrivialForces`)."""
 
     def __init__(self, plant, config):
         super().__init__()
-        self._state = self.DeclareVectorInputPort("state", plant.num_positions() + plant.num_velocities())
-        self._wind = self.DeclareVectorInputPort("wind_velocity_W", 3)
-        self._zeros = np.zeros(plant.num_velocities())
-        self._output = self.DeclareVectorOutputPort("generalized_forces", plant.num_velocities(), self._Calc)
+        builder = DiagramBuilder()
+        nx, nv = plant.num_positions() + plant.num_velocities(), plant.num_velocities()
+        inputs = builder.AddNamedSystem("state_and_wind", Multiplexer([nx, 3]))
+        forces = builder.AddNamedSystem("drag_forces", _TrivialForces(nx + 3, nv))
+        builder.Connect(inputs.get_output_port(), forces.get_input_port())
+        self._state = builder.ExportInput(inputs.get_input_port(0), "state")
+        self._wind = builder.ExportInput(inputs.get_input_port(1), "wind_velocity_W")
+        self._output = builder.ExportOutput(forces.get_output_port(), "generalized_forces")
+        builder.BuildInto(self)
 
     def get_state_input_port(self):
-        return self._state
+        return self.get_input_port(self._state)
 
     def get_wind_input_port(self):
-        return self._wind
+        return self.get_input_port(self._wind)
 
     def get_generalized_forces_output_port(self):
-        return self._output
+        return self.get_output_port(self._output)
 
-    def _Calc(self, context, output):
-        self._state.Eval(context)
-        self._wind.Eval(context)
-        output.SetFromVector(self._zeros)
+
+def _add_state_only_drag(builder, plant, scenario, *, gust=False):
+    """AddWind's stand-in for the floor on the state alone: no wind source, `_TrivialForces` on
+    the plant's state into its applied generalized forces."""
+    assert not gust
+    nx, nv = plant.num_positions() + plant.num_velocities(), plant.num_velocities()
+    forces = builder.AddNamedSystem("aerodynamic_drag", _TrivialForces(nx, nv))
+    builder.Connect(plant.get_state_output_port(), forces.get_input_port())
+    builder.Connect(forces.get_output_port(), plant.get_applied_generalized_force_input_port())
+    return None
 
 
 @contextlib.contextmanager
-def trivial_drag_in_the_builder():
-    """Within it, the builder's AddWind adds TrivialDrag in place of AerodynamicDrag."""
-    drag = builder_module.AerodynamicDrag
-    builder_module.AerodynamicDrag = TrivialDrag
+def trivial_drag_in_the_builder(*, wind_input: bool = True):
+    """Within it, the builder's drag is a floor: TrivialDrag in AerodynamicDrag's place
+    (`wind_input`), or `_TrivialForces` on the plant's state alone, with no wind source (the
+    least any drag in Python costs: one input, one call per derivative evaluation)."""
+    name, stand_in = ("AerodynamicDrag", TrivialDrag) if wind_input else ("AddWind", _add_state_only_drag)
+    original = getattr(builder_module, name)
+    setattr(builder_module, name, stand_in)
     try:
         yield
     finally:
-        builder_module.AerodynamicDrag = drag
+        setattr(builder_module, name, original)
 
 
 def per_call_us(step, calls: int) -> float:
@@ -162,6 +194,8 @@ def derivatives(calls: int) -> dict[str, float]:
         diagrams["windy, spatial forces (before)"] = MakeSuspendedPlatformDiagram(windy)
     with trivial_drag_in_the_builder():
         diagrams["floor: windy, a trivial Python drag"] = MakeSuspendedPlatformDiagram(windy)
+    with trivial_drag_in_the_builder(wind_input=False):
+        diagrams["floor: a trivial Python call on the state"] = MakeSuspendedPlatformDiagram(windy)
     rng = np.random.default_rng(1)
     results = {}
     for name, diagram in diagrams.items():
@@ -183,19 +217,23 @@ def derivatives(calls: int) -> dict[str, float]:
 
 def runs(rounds: int, start: float = 2.5, end: float = 8.5) -> dict[str, list[float]]:
     """{name: [CPU us per sample of each round]} of `advance` from `start` to `end` s (past the
-    kernels' take-up) of case A calm, windy with TrivialDrag and windy with the drag."""
+    kernels' take-up) of case A calm, windy with the two floors and windy with the drag."""
     calm = load_scenario(REPO / "diagrams" / "case_a.yaml")
     windy = dataclasses.replace(
         calm, wind=WindConfig(windows=[WindWindow(start=0.0, end=calm.duration + 1.0, velocity=list(WIND_W))])
     )
 
-    def trivial():
-        with trivial_drag_in_the_builder():
-            return build_run(windy)
+    def floor(wind_input):
+        def build():
+            with trivial_drag_in_the_builder(wind_input=wind_input):
+                return build_run(windy)
+
+        return build
 
     builds = {
         "calm": lambda: build_run(calm),
-        "floor: a trivial Python drag": trivial,
+        "floor: a trivial Python call on the state": floor(False),
+        "floor: a trivial Python drag": floor(True),
         "windy": lambda: build_run(windy),
     }
     results = {name: [] for name in builds}
@@ -224,12 +262,12 @@ def main() -> None:
     print("\ncase A's time derivatives, us per evaluation:")
     d = derivatives(args.calls)
     for name, us in d.items():
-        print(f"  {name:40s} {us:7.2f}   ({us / d['calm']:.2f} x calm)")
+        print(f"  {name:42s} {us:7.2f}   ({us / d['calm']:.2f} x calm)")
     print(f"\ncase A's closed loop (advance 2.5 -> 8.5 s), CPU us per sample, {args.rounds} rounds alternated:")
     r = runs(args.rounds)
     for name, values in r.items():
         ratio = np.median(np.array(values) / np.array(r["calm"]))
-        print(f"  {name:40s} {np.median(values):7.1f}   (median ratio {ratio:.2f} x calm; target windy <= 1.3)")
+        print(f"  {name:42s} {np.median(values):7.1f}   (median ratio {ratio:.2f} x calm; target windy <= 1.3)")
     print(f"load average after: {load_average()}")
 
 

@@ -344,6 +344,13 @@ def test_compiled_allocation_equals_the_python_float_path(min_thrust, monkeypatc
         out = np.full(4, np.nan)
         assert allocation.CalcThrustCommand(wrenches[k], x, out=out) is out
         assert np.abs(out - allocation._thrust_command_python(wrenches[k], x)).max() <= 1e-13 * config.max_thrust
+        if allocation.evaluates_compiled():  # the same floats as the kernel's new array
+            np.testing.assert_array_equal(out, allocation.CalcThrustCommand(wrenches[k], x))
+    for bad in (np.empty(3), np.empty(4, dtype=np.float32), np.empty(8)[::2], [0.0] * 4):
+        with pytest.raises(ValueError, match="out must be a contiguous float64 array of shape"):
+            allocation.CalcThrustCommand(wrenches[0], x, out=bad)
+    with pytest.raises(ValueError, match="on the float path only"):
+        allocation.ToAutoDiffXd().CalcThrustCommand(wrenches[0] * AutoDiffXd(1.0), x * AutoDiffXd(1.0), out=np.empty(4))
 
 
 # Motors and the diagram.

@@ -726,8 +726,9 @@ def PflController_(T):
         def _calc_wrench_compiled(self, x, x_ref, a_W=None, out=None):
             """The lean path's compiled kernel; the Python lean path whenever the kernel does
             not vouch for its wrench (a refusal, a non-finite value: the same decisions).
-            `out`: a float array (3,) for the kernel to write the wrench into (and return), in
-            place of a new one; the Python path returns its own."""
+            `out`: a contiguous float64 array (3,) for the kernel to write the wrench into (and
+            return), in place of a new one (unchecked: the compiled kernel writes u[0..2]); the
+            Python path returns its own."""
             if not math.isfinite(sum(x.tolist())):  # the plant refuses a non-finite state
                 return self._calc_wrench_python(x, x_ref, a_W)
             chain = self._chain

@@ -688,6 +688,18 @@ def ThrustAllocation_(T):
         def CalcThrustCommand(self, u, x, out=None):
             """The thrusts for u (frame C) at the state x. `out` (float only): a float array
             (num_thrusters,) to write them into and return, in place of a new one."""
+            if out is not None and not (
+                T is float
+                and isinstance(out, np.ndarray)
+                and out.shape == (self._allocator.num_thrusters,)
+                and out.dtype == np.float64
+                and out.flags.c_contiguous
+            ):  # the compiled kernel writes into it unchecked
+                raise ValueError(
+                    f"ThrustAllocation.CalcThrustCommand: out must be a contiguous float64 array of "
+                    f"shape ({self._allocator.num_thrusters},), on the float path only; got "
+                    f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')} for {T.__name__}"
+                )
             if T is float:
                 return self._thrust_command_floats(np.asarray(u, dtype=float), np.asarray(x, dtype=float), out)
             u3 = self._E @ u

@@ -39,15 +39,15 @@ from pathlib import Path
 
 import numpy as np
 from machine_info import load_average, machine
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_pfl import builder as builder_module
 from drake_pfl.builder import CreateScenarioContext, MakeSuspendedPlatformDiagram
 from drake_pfl.model import get_mechanism, make_plant
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import advance, build_run
-from drake_pfl.systems.wind import AerodynamicDrag, WindConfig, WindWindow
+from drake_pfl.systems.wind import AerodynamicDrag, DragForces, WindConfig, WindWindow
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests"))
@@ -71,31 +71,20 @@ class _TrivialForces(LeafSystem):
         output.get_mutable_value().fill(0.0)
 
 
-class TrivialDrag(Diagram):
-    """The floor of AerodynamicDrag: the same structure (a Multiplexer joining the plant's state
-    and the wind into one Python leaf, ports `state`, `wind_velocity_W`, `generalized_forces`)
-    with a leaf that evaluates its input and writes zeros (`_TrivialForces`)."""
+class _NoArithmeticDragForces(DragForces):
+    """DragForces whose output evaluates its input and writes zeros (`_TrivialForces`' call)."""
 
-    def __init__(self, plant, config):
-        super().__init__()
-        builder = DiagramBuilder()
-        nx, nv = plant.num_positions() + plant.num_velocities(), plant.num_velocities()
-        inputs = builder.AddNamedSystem("state_and_wind", Multiplexer([nx, 3]))
-        forces = builder.AddNamedSystem("drag_forces", _TrivialForces(nx + 3, nv))
-        builder.Connect(inputs.get_output_port(), forces.get_input_port())
-        self._state = builder.ExportInput(inputs.get_input_port(0), "state")
-        self._wind = builder.ExportInput(inputs.get_input_port(1), "wind_velocity_W")
-        self._output = builder.ExportOutput(forces.get_output_port(), "generalized_forces")
-        builder.BuildInto(self)
+    def _CalcGeneralizedForces(self, context, output):
+        self._input.Eval(context)
+        output.get_mutable_value().fill(0.0)
 
-    def get_state_input_port(self):
-        return self.get_input_port(self._state)
 
-    def get_wind_input_port(self):
-        return self.get_input_port(self._wind)
+class TrivialDrag(AerodynamicDrag):
+    """The floor of AerodynamicDrag: its own structure (the Multiplexer joining the plant's state
+    and the wind into one Python leaf, the same ports), with a leaf that evaluates its input and
+    writes zeros."""
 
-    def get_generalized_forces_output_port(self):
-        return self.get_output_port(self._output)
+    FORCES = _NoArithmeticDragForces
 
 
 def _add_state_only_drag(builder, plant, scenario, *, gust=False):

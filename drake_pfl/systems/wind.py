@@ -321,14 +321,18 @@ class AerodynamicDrag(Diagram):
     """Input ports `state` (the plant's (q, v)) and `wind_velocity_W` (3); output port
     `generalized_forces` (nv): the drag on platform and load as tau = sum_B J_vBo^T F_B, for the
     plant's applied-generalized-force input (see the module's docstring). A Multiplexer (C++)
-    joins the inputs for `DragForces` (`forces`): one input evaluation per call."""
+    joins the inputs for `DragForces` (`forces`): one input evaluation per call.
+    `FORCES`: the class of that leaf (a subclass of DragForces; benchmarks/wind.py puts a floor
+    with no arithmetic in the same structure)."""
+
+    FORCES = DragForces
 
     def __init__(self, plant, config: WindConfig):
         super().__init__()
         builder = DiagramBuilder()
         nx = plant.num_positions() + plant.num_velocities()
         inputs = builder.AddNamedSystem("state_and_wind", Multiplexer([nx, 3]))
-        self._forces = builder.AddNamedSystem("drag_forces", DragForces(plant, config))
+        self._forces = builder.AddNamedSystem("drag_forces", self.FORCES(plant, config))
         builder.Connect(inputs.get_output_port(), self._forces.get_input_port())
         self._state = builder.ExportInput(inputs.get_input_port(0), "state")
         self._wind = builder.ExportInput(inputs.get_input_port(1), "wind_velocity_W")

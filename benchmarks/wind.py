@@ -57,26 +57,28 @@ WIND_W = np.array([6.0, 0.0, 0.0])  # [m/s]
 REPEATS = 5
 
 
+def _evaluate_and_write_zeros(self, context, output):
+    """A drag's Python call with no arithmetic: its one vector input evaluated, zeros written
+    into the output (as the compiled drag writes into it)."""
+    self._input.Eval(context)
+    output.get_mutable_value().fill(0.0)
+
+
 class _TrivialForces(LeafSystem):
-    """A drag's Python call with no arithmetic: one vector input (`u`) evaluated, zeros written
-    into the output (`generalized_forces`, as the compiled drag writes into it)."""
+    """One vector input (`u`), output `generalized_forces` by `_evaluate_and_write_zeros`."""
 
     def __init__(self, size: int, nv: int):
         super().__init__()
         self._input = self.DeclareVectorInputPort("u", size)
         self.DeclareVectorOutputPort("generalized_forces", nv, self._CalcGeneralizedForces)
 
-    def _CalcGeneralizedForces(self, context, output):
-        self._input.Eval(context)
-        output.get_mutable_value().fill(0.0)
+    _CalcGeneralizedForces = _evaluate_and_write_zeros
 
 
 class _NoArithmeticDragForces(DragForces):
-    """DragForces whose output evaluates its input and writes zeros (`_TrivialForces`' call)."""
+    """DragForces whose output is `_evaluate_and_write_zeros`."""
 
-    def _CalcGeneralizedForces(self, context, output):
-        self._input.Eval(context)
-        output.get_mutable_value().fill(0.0)
+    _CalcGeneralizedForces = _evaluate_and_write_zeros
 
 
 class TrivialDrag(AerodynamicDrag):

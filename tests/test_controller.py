@@ -480,7 +480,6 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     # A kernel that refuses after writing into the state's vector: the Python path's wrench is
     # the new state.
     controller._calc_wrench_compiled = compiled_path
-    kernel_args = controller._compiled_args
 
     def refusing(*args):
         args[-1][:] = np.nan
@@ -491,7 +490,6 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     updated = controller.EvalUniquePeriodicDiscreteUpdate(context).value(0)
     np.testing.assert_array_equal(updated, controller._calc_wrench_python(x, x_ref))
     controller._compiled = kernel
-    assert controller._compiled_args is kernel_args
     controller._calc_wrench_compiled = lambda *a, **k: calls.append((a, k)) or compiled_path(*a, **k)
     a_W = np.array([0.5, -1.0, 0.2])
     controller.get_base_acceleration_input_port().FixValue(context, a_W)

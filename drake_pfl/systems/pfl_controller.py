@@ -927,7 +927,8 @@ def PflController_(T):
             x = self._state_port.Eval(context)
             x_ref = self._reference_port.Eval(context)
             fed = self._base_acceleration_port.HasValue(context)
-            if self._chain is not None and not fed:  # the common case, compiled, in the fewest calls
+            common = self._chain is not None and not fed
+            if common:  # compiled, in the fewest calls
                 # The kernel writes into the new state's own vector (a float array in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)
                 w = self._calc_wrench_compiled(x, x_ref, out=u)
@@ -937,7 +938,11 @@ def PflController_(T):
                 u = self.CalcWrench(x, x_ref, self._base_acceleration_port.Eval(context) if fed else None)
                 discrete_state.set_value(self._wrench_index, u)
             if self._allocation is not None:
-                if T is float:
+                if common:  # x and u are float64 arrays: the unchecked float path, into the state's vector
+                    self._allocation.CalcThrustCommandFloats(
+                        u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
+                    )
+                elif T is float:
                     self._allocation.CalcThrustCommand(
                         u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
                     )

@@ -208,7 +208,7 @@ def _zero_wrench_margin(B, f_min, f_max) -> float:
 
 
 # The four-thruster closed form with the yaw rotation, compiled (numba, when installed): the
-# operations of `ThrustAllocation._thrust_command_floats` and `ThrustAllocator.closed_form_floats`
+# operations of `ThrustAllocation.CalcThrustCommandFloats` and `ThrustAllocator.closed_form_floats`
 # (with `_largest_scale`) in the same order, so the same floats, written into f (4,): a caller's
 # array, not a new one, which spares numba's boxing of a returned array (about 1 us a call).
 # Compiled when first taken up and cached on disk (docs/performance.md).
@@ -701,7 +701,7 @@ def ThrustAllocation_(T):
                     f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')} for {T.__name__}"
                 )
             if T is float:
-                return self._thrust_command_floats(np.asarray(u, dtype=float), np.asarray(x, dtype=float), out)
+                return self.CalcThrustCommandFloats(np.asarray(u, dtype=float), np.asarray(x, dtype=float), out)
             u3 = self._E @ u
             R_PC = self.CalcR_PC(x[: self._n])
             u_P = np.concatenate((R_PC @ u3[:2], u3[2:]))
@@ -733,8 +733,10 @@ def ThrustAllocation_(T):
                     self._compiled = kernel
             return self.evaluates_compiled()
 
-        def _thrust_command_floats(self, u, x, out=None):
-            """CalcThrustCommand's float path for float arrays u and x (into `out` if given)."""
+        def CalcThrustCommandFloats(self, u, x, out=None):
+            """CalcThrustCommand's float path (T float) for float64 arrays u and x, into `out`
+            if given, none of them checked: for a caller that owns arrays of the right kind, as
+            the controller's periodic update does (its own state's vectors, every sample)."""
             countdown = self._compile_countdown
             if countdown is not None and countdown.due():
                 self.use_compiled_kernel()
@@ -772,7 +774,7 @@ def ThrustAllocation_(T):
 
         def _CalcThrustCommand(self, context, output):
             u, x = self._wrench_port.Eval(context), self._state_port.Eval(context)
-            output.SetFromVector(self._thrust_command_floats(u, x) if T is float else self.CalcThrustCommand(u, x))
+            output.SetFromVector(self.CalcThrustCommandFloats(u, x) if T is float else self.CalcThrustCommand(u, x))
 
         def _CalcRealizedWrench(self, context, output):
             output.SetFromVector(

@@ -470,6 +470,8 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     context = controller.CreateDefaultContext()
     controller.get_state_input_port().FixValue(context, x)
     controller.get_reference_input_port().FixValue(context, x_ref)
+    assert controller._sample is not None  # the update's one call (test below); here its parts
+    controller._sample = None
     calls = []
     compiled_path = controller._calc_wrench_compiled
     controller._calc_wrench_compiled = lambda *a, **k: calls.append((a, k)) or compiled_path(*a, **k)
@@ -496,6 +498,71 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     updated = controller.EvalUniquePeriodicDiscreteUpdate(context).value(0)
     assert len(calls) == 2 and np.array_equal(calls[1][0][2], a_W)  # through CalcWrench, with a_W
     np.testing.assert_array_equal(updated, compiled_path(x, x_ref, a_W))
+
+
+@pytest.mark.parametrize("thrusters", [None, "four", "eight"])
+@pytest.mark.parametrize("mode, compensation", [("pfl_c", True), ("pfl_s", False)])
+def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compensation, monkeypatch):
+    """The sampled update's common case in one compiled call (`_sample_kernel`): the new wrench
+    and thrust commands equal, to the bit, its parts called one by one (the compiled path on the
+    kept buffers, then the allocation's float path), at 200 random states; with no second
+    compiled specialization. Four thrusters' closed form is in the call; eight (a QP) stay the
+    allocation's. A state the law refuses and a state that is not finite go to the Python path,
+    which raises as before; a sample kernel that differs from its parts (a stale cache) is not
+    taken up."""
+    from drake_pfl.systems import pfl_controller
+    from drake_pfl.systems.thrusters import eight_thrusters, four_thrusters
+
+    kernel = pfl_controller.compiled_sample_kernel()
+    if kernel is None:
+        pytest.skip("numba not installed")
+    config = {None: None, "four": four_thrusters, "eight": eight_thrusters}[thrusters]
+    params = PflControllerParams(mode=mode, compensation=compensation)
+    make = lambda p: PflController("suspended_platform", p, period=1e-3, thrusters=config and config())  # noqa: E731
+    controller = make(params)
+    assert controller.use_compiled_kernel() and controller._sample is not None
+    allocation = controller.get_thrust_allocation()
+    assert controller._sample[3] == (thrusters == "four")  # the thrusts in the call
+    signatures = len(kernel.signatures)
+    calls = []
+    kept = controller._sample
+    controller._sample = (lambda *args: calls.append(1) or kept[0](*args), *kept[1:])
+    context = controller.CreateDefaultContext()
+    for x, x_ref in random_states(5, 200, seed=7 + len(mode) + 3 * len(thrusters or "")):
+        x[2] = x[2] * 3.0  # wrapped yaw errors too
+        controller.get_state_input_port().FixValue(context, x)
+        controller.get_reference_input_port().FixValue(context, x_ref)
+        updated = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        expected = controller._calc_wrench_compiled(x, x_ref)
+        np.testing.assert_array_equal(updated.value(0), expected)
+        if allocation is not None:
+            np.testing.assert_array_equal(updated.value(1), allocation.CalcThrustCommandFloats(expected, x))
+    assert len(kernel.signatures) == signatures and len(calls) == 200  # one call per update
+    singular = np.zeros(10)
+    singular[1] = np.pi / 2  # q2 = pi/2: the q1 and q3 axes align
+    controller.get_state_input_port().FixValue(context, singular)
+    with pytest.raises(pfl_controller.IllConditionedError, match="ill-conditioned"):
+        controller.EvalUniquePeriodicDiscreteUpdate(context)  # refused by the kernel: the Python path decides
+    x[3] = np.nan
+    controller.get_state_input_port().FixValue(context, x)
+    with pytest.raises(pfl_controller.ControllerError, match="non-finite state"):
+        controller.EvalUniquePeriodicDiscreteUpdate(context)
+    # A controller whose law refuses everywhere cannot check the kernel: it calls the parts.
+    strict = make(dataclasses.replace(params, max_condition_number=1.0))
+    assert strict.use_compiled_kernel() and strict._sample is None and strict.evaluates_chain_model()
+    # A sample kernel whose floats are not its parts' (what a stale numba cache would give).
+    stale = make(params)
+    real = pfl_controller.compiled_sample_kernel
+
+    def off_by_a_bit(*args):
+        ok = real()(*args)
+        args[13][0] = np.nextafter(args[13][0], np.inf)
+        return ok
+
+    monkeypatch.setattr(pfl_controller, "compiled_sample_kernel", lambda: off_by_a_bit)
+    with pytest.warns(UserWarning, match="differs from its parts"):
+        assert stale.use_compiled_kernel()
+    assert stale._sample is None and stale.evaluates_chain_model()  # the parts, one by one
 
 
 def test_without_numba_the_lean_path_stays_in_python(monkeypatch):

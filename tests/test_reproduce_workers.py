@@ -133,7 +133,7 @@ def test_workers_write_what_one_process_writes(tmp_path):
 def test_every_compiled_kernel_is_in_one_workers_share():
     """Each `compiled_*` getter of drake_pfl/systems is in exactly one chain of KERNEL_CHAINS
     (a new kernel left out would be compiled by every worker again), and each share of 1 to 4
-    workers covers every chain once, the longest chain alone on two workers."""
+    workers covers every chain once; on two workers the longest chain and the sample kernel."""
     import ast
     from pathlib import Path
 
@@ -151,7 +151,9 @@ def test_every_compiled_kernel_is_in_one_workers_share():
     for count in range(1, 5):
         shares = kernel_shares(count)
         assert len(shares) == count and sorted(c for share in shares for c in share) == list(range(len(KERNEL_CHAINS)))
-    assert kernel_shares(2)[0] == [0]
+    # On two workers the chain model's kernels, then the sample kernel, which links them and the
+    # law's and the allocation's (compiled early on the other worker).
+    assert kernel_shares(2)[0] == [0, len(KERNEL_CHAINS) - 1]
 
 
 def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
@@ -178,6 +180,7 @@ def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
         "compiled_model_kernel": ["compiled_chain_terms", "compiled_cholesky", "compiled_solve"],
         "compiled_predict_kernel": ["compiled_model_kernel"],
         "compiled_basis_kernel": ["compiled_chain_terms", "compiled_cholesky", "compiled_solve", "compiled_actuation"],
+        "compiled_sample_kernel": ["compiled_mass_bias_kernel"],  # and the law's and allocation's (other worker)
     }
     assert sorted(shares[0] + shares[1]) == sorted(n for chain in workers.KERNEL_CHAINS for _, n in chain)
     for share in shares:
@@ -189,6 +192,9 @@ def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
     assert basis_share[-1] == "compiled_basis_kernel" and "compiled_chain_terms" not in basis_share
     chain_share = shares[0] if "compiled_chain_terms" in shares[0] else shares[1]
     assert chain_share.index("compiled_mass_bias_kernel") <= chain_share.index("compiled_model_kernel")
+    assert chain_share[-1] == "compiled_sample_kernel"
+    other = shares[1] if chain_share is shares[0] else shares[0]
+    assert {"compiled_kernel_3_2", "compiled_closed_form"} <= set(other)
     calls.clear()
     workers.compile_share(3, 2)  # a worker started again takes a share too
     assert calls == shares[1]

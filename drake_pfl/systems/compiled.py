@@ -36,7 +36,17 @@ class Countdown:
 
 
 def compiled(
-    cache: dict, key: str, function, warm_up_args, *, what: str, fallback: str, helpers=(), linked=None, **options
+    cache: dict,
+    key: str,
+    function,
+    warm_up_args,
+    *,
+    what: str,
+    fallback: str,
+    helpers=(),
+    linked=None,
+    foreign_verified: bool = False,
+    **options,
 ):
     """The compiled `function` (numba.njit(cache=True, **options)), kept in `cache[key]` (the
     owning module's dict), or None (see the module's docstring). `warm_up_args()`: arguments of
@@ -45,13 +55,16 @@ def compiled(
     module that `function` (or another helper) calls; they are compiled with it (the module's
     own functions stay plain Python for its uncompiled path). `linked`: {name: kernel} already
     compiled by this module (from `compiled`) that `function` calls under that name, so that they
-    are compiled once."""
+    are compiled once. `foreign_verified`: `linked` may hold kernels of other modules, because
+    the caller checks the compiled `function` against those kernels called one by one, to the
+    bit, before it uses it (an edit of their module, which numba's cache of `function` does not
+    see, then shows as a mismatch: PflController's sample kernel)."""
     if key not in cache:
-        cache[key] = _compile(function, warm_up_args, what, fallback, helpers, linked or {}, options)
+        cache[key] = _compile(function, warm_up_args, what, fallback, helpers, linked or {}, options, foreign_verified)
     return cache[key]
 
 
-def _compile(function, warm_up_args, what, fallback, helpers, linked, options):
+def _compile(function, warm_up_args, what, fallback, helpers, linked, options, foreign_verified=False):
     if os.environ.get("DRAKE_PFL_NO_NUMBA"):
         return None
     try:
@@ -59,8 +72,9 @@ def _compile(function, warm_up_args, what, fallback, helpers, linked, options):
     except ImportError:
         return None
     # numba's cache checks the timestamp of the kernel's own source file only: helpers and linked
-    # kernels from another module would go stale in it after an edit there.
-    for f in (*helpers, *(k.py_func for k in linked.values())):
+    # kernels from another module would go stale in it after an edit there (unless the caller
+    # verifies the result against them: foreign_verified, linked kernels only).
+    for f in (*helpers, *(() if foreign_verified else (k.py_func for k in linked.values()))):
         if f.__module__ != function.__module__:
             raise ValueError(f"{what}: {f.__name__} is not in {function.__module__}, the kernel's module")
     try:  # compiles (or loads) it for the argument types of the system's calls

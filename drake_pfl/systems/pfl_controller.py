@@ -56,6 +56,7 @@ sample instead of two Python callbacks (tests/test_thrusters.py holds the two lo
 import copy
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
@@ -67,9 +68,14 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_pfl.checks import Checker
 from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mechanism, make_plant
 from drake_pfl.systems import compiled
-from drake_pfl.systems.chain_model import ChainModel
+from drake_pfl.systems.chain_model import ChainModel, _mass_bias_kernel, _warm_up_mass_bias, compiled_mass_bias_kernel
 from drake_pfl.systems.crane import base_acceleration_generalized_forces
-from drake_pfl.systems.thrusters import ThrustAllocation_
+from drake_pfl.systems.thrusters import (
+    ThrustAllocation_,
+    _closed_form_kernel,
+    _warm_up_closed_form,
+    compiled_closed_form,
+)
 
 CONTROLLER_MODES = ("pfl_s", "pfl_c")
 # Bounds on what no physical run needs (one line at load time instead of a crawling integrator).
@@ -317,6 +323,116 @@ def compiled_kernel_3_2():
         _warm_up_3_2,
         what="PflController: the compiled kernel",
         fallback="Python",
+        nogil=True,
+    )
+
+
+# One controller sample on the compiled path in one call (the periodic update's common case):
+# the chain model's M and h (chain_model._mass_bias_kernel, into M and h), the law
+# (_kernel_3_2 on M's transpose, column-major like CalcMassMatrix, and h_law: h, or zeros without
+# compensation) and, with `allocate`, the thrusts (thrusters._closed_form_kernel at the yaw
+# angle offset + sign * x[position], position -1: the offset alone), the same calls the update
+# makes one by one, so the same floats (checked when taken up: _verified_sample_kernel). True
+# when the wrench u (and the thrusts f) are written; False, with nothing written to f, when the
+# state is not finite (its sum, as the update's own test) or the law refuses: then the update
+# decides on the Python path, as before. One call in place of three spares their dispatch,
+# about 4 % of the thruster loop (docs/performance.md).
+def _sample_kernel(
+    x,
+    x_ref,
+    chain,
+    g_W,
+    M,
+    h,
+    h_law,
+    q_position,
+    jacobian,
+    gains,
+    wrap,
+    coupling,
+    max_cond,
+    u,
+    allocate,
+    yaw,
+    Q,
+    low,
+    high,
+    nvec,
+    tau_low,
+    tau_high,
+    f_min,
+    f_max,
+    f,
+):  # pragma: no cover (compiled)
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    if not math.isfinite(s):
+        return False
+    _mass_bias_kernel(x, chain, g_W, M, h)
+    if not _kernel_3_2(M.T, h_law, x, x_ref, x[q_position], jacobian, gains, wrap, coupling, max_cond, u):
+        return False
+    if allocate:
+        angle = yaw[1] if yaw[0] < 0.0 else yaw[1] + yaw[2] * x[int(yaw[0])]
+        _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f)
+    return True
+
+
+def _warm_up_sample():
+    """Arguments of the sample kernel's types, at a state that is not finite (the call returns at once)."""
+    _, h, _, _, _, jacobian, gains, wrap, _, _, u = _warm_up_3_2()
+    x = np.full(10, math.nan)
+    _, chain, g_W, _, _ = _warm_up_mass_bias()
+    u_alloc, _, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f = _warm_up_closed_form()
+    yaw = np.array([-1.0, 0.0, 1.0])
+    return (
+        x,
+        x,
+        chain,
+        g_W,
+        np.zeros((5, 5)),
+        h,
+        h,
+        0,
+        jacobian,
+        gains,
+        wrap,
+        True,
+        1.0,
+        u,
+        True,
+        yaw,
+        Q,
+        low,
+        high,
+        nvec,
+        tau_low,
+        tau_high,
+        f_min,
+        f_max,
+        f,
+    )
+
+
+def compiled_sample_kernel():
+    """`_sample_kernel` compiled by numba (cached on disk) with the compiled law, chain model and
+    allocation it calls, or None (then the update calls them one by one)."""
+    parts = {
+        "_kernel_3_2": compiled_kernel_3_2(),
+        "_mass_bias_kernel": compiled_mass_bias_kernel(),
+        "_closed_form_kernel": compiled_closed_form(),
+    }
+    if any(kernel is None for kernel in parts.values()):
+        return None
+    return compiled.compiled(
+        _COMPILED,
+        "sample",
+        _sample_kernel,
+        _warm_up_sample,
+        what="PflController: the compiled sample kernel",
+        fallback="its parts one by one",
+        linked=parts,
+        foreign_verified=True,
         nogil=True,
     )
 
@@ -614,6 +730,7 @@ def PflController_(T):
             # run never pays numba's import and the kernel's load), or by `use_compiled_kernel`.
             self._compiled = None
             self._chain = None  # the compiled chain model's M and h, taken up with the kernel
+            self._sample = None  # the compiled sample kernel and its arguments (`_take_up_sample_kernel`)
             fit = self._jacobian_fit
             self._compile_countdown = (
                 compiled.Countdown(COMPILE_AFTER_CALLS)
@@ -649,7 +766,64 @@ def PflController_(T):
                     self._chain = self._verified_chain_model()
                     # The chain model's M and h are written into these at every call (no new arrays).
                     self._mass_bias_out = (np.empty((self._n, self._n)), np.empty(self._n))
+                    if self._chain is not None:
+                        self._take_up_sample_kernel()
             return self.evaluates_compiled()
+
+        # Seeded states near seeded references at which the sample kernel is checked against its
+        # parts called one by one (as `_calc_wrench_compiled` and the allocation do), to the bit.
+        SAMPLE_VERIFY_STATES = 8
+
+        def _take_up_sample_kernel(self):
+            """The periodic update's common case in one compiled call (`_sample_kernel`): M and h,
+            the law and, when the allocation has its compiled closed form (taken up now too), the
+            thrusts. Kept in `_sample` only if it gives the same floats as its parts at
+            SAMPLE_VERIFY_STATES states (a stale numba cache of it would not: it does not see an
+            edit of the parts' modules); else, with a warning, the update calls the parts."""
+            kernel = compiled_sample_kernel()
+            if kernel is None:
+                return
+            allocation = self._allocation
+            allocates = allocation is not None and allocation.use_compiled_kernel()
+            if allocates:
+                yaw = allocation._yaw
+                yaw_row = np.array([-1.0 if yaw.position is None else float(yaw.position), yaw.offset, yaw.sign])
+                after = (True, yaw_row, *allocation._compiled_args)
+            else:  # no thrusts in the kernel: arrays of its types, unread
+                after = (False, np.array([-1.0, 0.0, 1.0]), np.zeros((0, 3)), *[np.zeros(0)] * 3, 0.0, 0.0, 0.0, 0.0)
+            chain, (M, h) = self._chain, self._mass_bias_out
+            before = (chain.chain, chain.g_W, M, h, h if self._compensation else self._zeros_h, *self._compiled_args)
+            no_thrusts = np.zeros(0)
+            rng = np.random.default_rng(1)
+            acted = 0
+            for _ in range(self.SAMPLE_VERIFY_STATES):
+                x_ref = np.concatenate([rng.uniform(-0.5, 0.5, self._n), np.zeros(self._n)])
+                x = x_ref + rng.normal(0.0, 0.2, 2 * self._n)
+                u_parts, f_parts = np.full(3, math.nan), np.full(4 if allocates else 0, math.nan)
+                ok = self._compiled(*self._kernel_arguments(x, x_ref), u_parts)
+                if ok and allocates:
+                    allocation.CalcThrustCommandFloats(u_parts, x, out=f_parts)
+                u, f = np.full(3, math.nan), np.full(f_parts.size, math.nan)
+                same = kernel(x, x_ref, *before, u, *after, f if allocates else no_thrusts) == ok and (
+                    not ok or (u.tobytes() == u_parts.tobytes() and f.tobytes() == f_parts.tobytes())
+                )
+                if not same:
+                    warnings.warn(
+                        "PflController: the compiled sample kernel differs from its parts (a stale numba cache? "
+                        "clear drake_pfl's __pycache__); calling them one by one",
+                        stacklevel=2,
+                    )
+                    return
+                acted += ok
+            if acted:
+                self._sample = (kernel, before, after, allocates, no_thrusts)
+
+        def _kernel_arguments(self, x, x_ref):
+            """The law kernel's arguments but u at (x, x_ref) on the chain model (new M, h arrays)."""
+            M, h = self._chain.mass_and_bias(x)
+            position, jacobian, gains, wrap, coupling, max_cond = self._compiled_args
+            h_law = h if self._compensation else self._zeros_h
+            return M, h_law, x, x_ref, x.item(position), jacobian, gains, wrap, coupling, max_cond
 
         # Random states at which the chain model's M and h are checked against the plant's when
         # the compiled kernel is taken up, and the largest difference allowed, relative to the
@@ -929,8 +1103,19 @@ def PflController_(T):
             fed = self._base_acceleration_port.HasValue(context)
             common = self._chain is not None and not fed
             if common:  # compiled, in the fewest calls
-                # The kernel writes into the new state's own vector (a float array in place).
+                # The kernels write into the new state's own vectors (float arrays in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)
+                sample = self._sample
+                if sample is not None:  # one call (`_sample_kernel`); False: the steps below decide
+                    kernel, before, after, allocates, no_thrusts = sample
+                    f = discrete_state.get_mutable_value(self._thrust_command_index) if allocates else no_thrusts
+                    if kernel(x, x_ref, *before, u, *after, f):
+                        if allocates or self._allocation is None:
+                            return
+                        self._allocation.CalcThrustCommandFloats(
+                            u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
+                        )
+                        return
                 w = self._calc_wrench_compiled(x, x_ref, out=u)
                 if w is not u:  # the Python path's wrench
                     u[:] = w

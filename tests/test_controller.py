@@ -522,7 +522,7 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
     controller = make(params)
     assert controller.use_compiled_kernel() and controller._sample is not None
     allocation = controller.get_thrust_allocation()
-    assert controller._sample[3] == (thrusters == "four")  # the thrusts in the call
+    assert controller._sample[5] == (thrusters == "four")  # the thrusts in the call
     signatures = len(kernel.signatures)
     calls = []
     kept = controller._sample
@@ -556,7 +556,7 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
 
     def off_by_a_bit(*args):
         ok = real()(*args)
-        args[13][0] = np.nextafter(args[13][0], np.inf)
+        args[6][0] = np.nextafter(args[6][0], np.inf)  # u
         return ok
 
     monkeypatch.setattr(pfl_controller, "compiled_sample_kernel", lambda: off_by_a_bit)

@@ -410,7 +410,7 @@ def _predict_kernel(x, u, chain, g_W, forces, sensors, T, predict, x_bar, y):  #
     _model_kernel(x_bar, u, chain, g_W, forces, sensors, np.empty(nx), y)
 
 
-def _mass_bias_kernel(x, chain, g_W, M, h):  # pragma: no cover (compiled)
+def mass_bias_kernel(x, chain, g_W, M, h):  # pragma: no cover (compiled)
     """The mass matrix M (nv x nv) and h = C(q, v) v - tau_g(q) at x, the terms of M vdot + h =
     tau_applied (no damping, no actuation: what Drake's inverse dynamics at vdot = 0 with the
     gravity field gives), written into M and h."""
@@ -793,19 +793,19 @@ def compiled_model_kernel():
     )
 
 
-def _warm_up_mass_bias():
+def warm_up_mass_bias():
     x, _, chain, g_W, _, _, _, _ = _warm_up_model()
     M = np.zeros((1, 1))
     return x, chain, g_W, M, np.zeros(1)
 
 
 def compiled_mass_bias_kernel():
-    """`_mass_bias_kernel` compiled by numba (cached on disk), or None (then the controller stays
+    """`mass_bias_kernel` compiled by numba (cached on disk), or None (then the controller stays
     on the plant's CalcMassMatrix and inverse dynamics)."""
     return _compile(
         "mass_bias",
-        _mass_bias_kernel,
-        _warm_up_mass_bias,
+        mass_bias_kernel,
+        warm_up_mass_bias,
         what="PflController: the compiled chain model",
         fallback="the plant's CalcMassMatrix and inverse dynamics",
         linked={"_chain_terms": compiled_chain_terms},
@@ -893,7 +893,7 @@ class ChainModel:
         self._kernel = _model_kernel
         self._predict_kernel = _predict_kernel
         self._basis_kernel = _basis_kernel
-        self._mass_bias_kernel = _mass_bias_kernel
+        self._mass_bias_kernel = mass_bias_kernel
 
     @classmethod
     def from_plant(cls, plant, propellers=(), sensors: SensorsConfig | None = None) -> "ChainModel | None":
@@ -955,7 +955,7 @@ class ChainModel:
 
     def mass_and_bias(self, x, g_W=None, out=None) -> tuple[np.ndarray, np.ndarray]:
         """M(q) (nv x nv, column-major like Drake's CalcMassMatrix: it is symmetric) and
-        h = C(q, v) v - tau_g(q) at x (see `_mass_bias_kernel`). `g_W`: the uniform field in
+        h = C(q, v) v - tau_g(q) at x (see `mass_bias_kernel`). `g_W`: the uniform field in
         place of the plant's gravity (3,), e.g. g - a_W for a chain whose base translates with
         acceleration a_W (docs/crane.md); None: the plant's gravity. `out`: (M, h) buffers to
         write into (M C-ordered, nv x nv; h (nv,)) instead of new arrays, for a caller that

@@ -68,12 +68,11 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_pfl.checks import Checker
 from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mechanism, make_plant
 from drake_pfl.systems import compiled
-from drake_pfl.systems.chain_model import ChainModel, _mass_bias_kernel, _warm_up_mass_bias, compiled_mass_bias_kernel
+from drake_pfl.systems.chain_model import ChainModel, compiled_mass_bias_kernel, mass_bias_kernel, warm_up_mass_bias
 from drake_pfl.systems.crane import base_acceleration_generalized_forces
 from drake_pfl.systems.thrusters import (
     ThrustAllocation_,
-    _closed_form_kernel,
-    _warm_up_closed_form,
+    closed_form_kernel,
     compiled_closed_form,
 )
 
@@ -328,90 +327,93 @@ def compiled_kernel_3_2():
 
 
 # One controller sample on the compiled path in one call (the periodic update's common case):
-# the chain model's M and h (chain_model._mass_bias_kernel, into M and h), the law
-# (_kernel_3_2 on M's transpose, column-major like CalcMassMatrix, and h_law: h, or zeros without
-# compensation) and, with `allocate`, the thrusts (thrusters._closed_form_kernel at the yaw
-# angle offset + sign * x[position], position -1: the offset alone), the same calls the update
-# makes one by one, so the same floats (checked when taken up: _verified_sample_kernel). True
-# when the wrench u (and the thrusts f) are written; False, with nothing written to f, when the
-# state is not finite (its sum, as the update's own test) or the law refuses: then the update
-# decides on the Python path, as before. One call in place of three spares their dispatch,
-# about 4 % of the thruster loop (docs/performance.md).
-def _sample_kernel(
-    x,
-    x_ref,
-    chain,
-    g_W,
-    M,
-    h,
-    h_law,
-    q_position,
-    jacobian,
-    gains,
-    wrap,
-    coupling,
-    max_cond,
-    u,
-    allocate,
-    yaw,
-    Q,
-    low,
-    high,
-    nvec,
-    tau_low,
-    tau_high,
-    f_min,
-    f_max,
-    f,
-):  # pragma: no cover (compiled)
+# the chain model's M and h (chain_model.mass_bias_kernel, into M and h), the law
+# (_kernel_3_2 on M's transpose, column-major like CalcMassMatrix, and h, or zeros without
+# compensation) and, with the allocation's closed form, the thrusts (thrusters.closed_form_kernel
+# at the yaw angle offset + sign * x[position]; position -1: the offset alone): the calls the
+# update makes one by one, so the same floats (checked when taken up: `_take_up_sample_kernel`).
+# Their constant arguments are packed into `floats` and `ints` (`_pack_sample_arguments`, the
+# layout below), since numba's dispatch costs about 65 ns per array argument. True when the
+# wrench u (and the thrusts f) are written; False, with nothing written to f, when the state is
+# not finite (its sum, the update's own test) or the law refuses: the update then decides on the
+# Python path, as before. One call in place of three spares their dispatch (docs/performance.md).
+_SF_MAX_COND, _SF_TAU_LOW, _SF_TAU_HIGH, _SF_F_MIN, _SF_F_MAX = 0, 1, 2, 3, 4
+_SF_YAW, _SF_G, _SF_JACOBIAN, _SF_Q, _SF_LOW, _SF_HIGH, _SF_NVEC, _SF_GAINS = 5, 8, 11, 38, 50, 54, 58, 62
+# floats: the scalars above; yaw (position or -1, offset, sign); g_W (3); J_y's fit (3 x 9); Q (4 x 3),
+# low, high, n (4 each); the gains (2 nv); then the chain table (links x columns, row-major).
+_SI_POSITION, _SI_ALLOCATE, _SI_COMPENSATION, _SI_COUPLING, _SI_LINKS, _SI_COLUMNS, _SI_WRAPS = range(7)
+# ints: q_j's position, allocate, compensation, coupling (0 or 1), the chain's links and columns,
+# the number of yaw wraps, then the wraps.
+
+
+def _sample_kernel(x, x_ref, floats, ints, M, h, u, f):  # pragma: no cover (compiled)
     s = 0.0
     for i in range(x.shape[0]):
         s += x[i]
     if not math.isfinite(s):
         return False
-    _mass_bias_kernel(x, chain, g_W, M, h)
-    if not _kernel_3_2(M.T, h_law, x, x_ref, x[q_position], jacobian, gains, wrap, coupling, max_cond, u):
+    nx = x.shape[0]
+    links, columns = ints[_SI_LINKS], ints[_SI_COLUMNS]
+    start = _SF_GAINS + nx
+    chain = floats[start : start + links * columns].reshape((links, columns))
+    mass_bias_kernel(x, chain, floats[_SF_G : _SF_G + 3], M, h)
+    h_law = h if ints[_SI_COMPENSATION] != 0 else np.zeros(h.shape[0])
+    jacobian = floats[_SF_JACOBIAN : _SF_JACOBIAN + 27].reshape((3, 9))
+    gains = floats[_SF_GAINS : _SF_GAINS + nx]
+    wrap = ints[_SI_WRAPS + 1 : _SI_WRAPS + 1 + ints[_SI_WRAPS]]
+    coupling = ints[_SI_COUPLING] != 0
+    q_j = x[ints[_SI_POSITION]]
+    if not _kernel_3_2(M.T, h_law, x, x_ref, q_j, jacobian, gains, wrap, coupling, floats[_SF_MAX_COND], u):
         return False
-    if allocate:
-        angle = yaw[1] if yaw[0] < 0.0 else yaw[1] + yaw[2] * x[int(yaw[0])]
-        _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f)
+    if ints[_SI_ALLOCATE] != 0:
+        yaw = (
+            floats[_SF_YAW + 1]
+            if floats[_SF_YAW] < 0.0
+            else floats[_SF_YAW + 1] + floats[_SF_YAW + 2] * x[int(floats[_SF_YAW])]
+        )
+        Q = floats[_SF_Q : _SF_Q + 12].reshape((4, 3))
+        low, high, nvec = (
+            floats[_SF_LOW : _SF_LOW + 4],
+            floats[_SF_HIGH : _SF_HIGH + 4],
+            floats[_SF_NVEC : _SF_NVEC + 4],
+        )
+        tau_low, tau_high = floats[_SF_TAU_LOW], floats[_SF_TAU_HIGH]
+        closed_form_kernel(u, yaw, Q, low, high, nvec, tau_low, tau_high, floats[_SF_F_MIN], floats[_SF_F_MAX], f)
     return True
+
+
+def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
+    """(floats, ints) of `_sample_kernel` for the chain table `chain`, the field g_W, the law's
+    constant arguments `law` (q_j's position, the J_y fit (3 x 9), gains, wraps, coupling,
+    max_cond: PflController's `_compiled_args`) and, for the thrusts, `allocation`: (the yaw map's
+    position or None, offset, sign, and the closed form's Q, low, high, n, tau_low, tau_high,
+    f_min, f_max: ThrustAllocation's `_compiled_args`); None: no thrusts."""
+    position, jacobian, gains, wrap, coupling, max_cond = law
+    yaw, Q, low, high, nvec, tau_low, tau_high, f_min, f_max = (
+        ((-1.0, 0.0, 1.0), np.zeros((4, 3)), *[np.zeros(4)] * 3, 0.0, 0.0, 0.0, 0.0)
+        if allocation is None
+        else (allocation[0], *allocation[1:])
+    )
+    floats = np.concatenate(
+        [
+            [max_cond, tau_low, tau_high, f_min, f_max],
+            [-1.0 if yaw[0] is None else float(yaw[0]), yaw[1], yaw[2]],
+            g_W, np.ravel(jacobian), np.ravel(Q), low, high, nvec, gains, np.ravel(chain),
+        ]
+    )  # fmt: skip
+    ints = np.array(
+        [position, allocation is not None, compensation, coupling, *chain.shape, len(wrap), *wrap], dtype=np.int64
+    )
+    assert floats.size == _SF_GAINS + len(gains) + chain.size and np.shape(jacobian) == (3, 9)
+    return floats, ints
 
 
 def _warm_up_sample():
     """Arguments of the sample kernel's types, at a state that is not finite (the call returns at once)."""
-    _, h, _, _, _, jacobian, gains, wrap, _, _, u = _warm_up_3_2()
-    x = np.full(10, math.nan)
-    _, chain, g_W, _, _ = _warm_up_mass_bias()
-    u_alloc, _, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f = _warm_up_closed_form()
-    yaw = np.array([-1.0, 0.0, 1.0])
-    return (
-        x,
-        x,
-        chain,
-        g_W,
-        np.zeros((5, 5)),
-        h,
-        h,
-        0,
-        jacobian,
-        gains,
-        wrap,
-        True,
-        1.0,
-        u,
-        True,
-        yaw,
-        Q,
-        low,
-        high,
-        nvec,
-        tau_low,
-        tau_high,
-        f_min,
-        f_max,
-        f,
-    )
+    _, chain, g_W, _, _ = warm_up_mass_bias()
+    _, _, _, _, _, jacobian, gains, wrap, _, _, u = _warm_up_3_2()
+    floats, ints = _pack_sample_arguments(chain, g_W, True, (0, jacobian, gains, wrap, True, 1.0))
+    return np.full(10, math.nan), np.zeros(10), floats, ints, np.zeros((5, 5)), np.zeros(5), u, np.empty(4)
 
 
 def compiled_sample_kernel():
@@ -419,8 +421,8 @@ def compiled_sample_kernel():
     allocation it calls, or None (then the update calls them one by one)."""
     parts = {
         "_kernel_3_2": compiled_kernel_3_2(),
-        "_mass_bias_kernel": compiled_mass_bias_kernel(),
-        "_closed_form_kernel": compiled_closed_form(),
+        "mass_bias_kernel": compiled_mass_bias_kernel(),
+        "closed_form_kernel": compiled_closed_form(),
     }
     if any(kernel is None for kernel in parts.values()):
         return None
@@ -787,12 +789,11 @@ def PflController_(T):
             allocates = allocation is not None and allocation.use_compiled_kernel()
             if allocates:
                 yaw = allocation._yaw
-                yaw_row = np.array([-1.0 if yaw.position is None else float(yaw.position), yaw.offset, yaw.sign])
-                after = (True, yaw_row, *allocation._compiled_args)
-            else:  # no thrusts in the kernel: arrays of its types, unread
-                after = (False, np.array([-1.0, 0.0, 1.0]), np.zeros((0, 3)), *[np.zeros(0)] * 3, 0.0, 0.0, 0.0, 0.0)
+                thrusts = ((yaw.position, yaw.offset, yaw.sign), *allocation._compiled_args)
             chain, (M, h) = self._chain, self._mass_bias_out
-            before = (chain.chain, chain.g_W, M, h, h if self._compensation else self._zeros_h, *self._compiled_args)
+            floats, ints = _pack_sample_arguments(
+                chain.chain, chain.g_W, self._compensation, self._compiled_args, thrusts if allocates else None
+            )
             no_thrusts = np.zeros(0)
             rng = np.random.default_rng(1)
             acted = 0
@@ -804,7 +805,7 @@ def PflController_(T):
                 if ok and allocates:
                     allocation.CalcThrustCommandFloats(u_parts, x, out=f_parts)
                 u, f = np.full(3, math.nan), np.full(f_parts.size, math.nan)
-                same = kernel(x, x_ref, *before, u, *after, f if allocates else no_thrusts) == ok and (
+                same = kernel(x, x_ref, floats, ints, M, h, u, f if allocates else no_thrusts) == ok and (
                     not ok or (u.tobytes() == u_parts.tobytes() and f.tobytes() == f_parts.tobytes())
                 )
                 if not same:
@@ -816,7 +817,7 @@ def PflController_(T):
                     return
                 acted += ok
             if acted:
-                self._sample = (kernel, before, after, allocates, no_thrusts)
+                self._sample = (kernel, floats, ints, M, h, allocates, no_thrusts)
 
         def _kernel_arguments(self, x, x_ref):
             """The law kernel's arguments but u at (x, x_ref) on the chain model (new M, h arrays)."""
@@ -1107,9 +1108,9 @@ def PflController_(T):
                 u = discrete_state.get_mutable_value(self._wrench_index)
                 sample = self._sample
                 if sample is not None:  # one call (`_sample_kernel`); False: the steps below decide
-                    kernel, before, after, allocates, no_thrusts = sample
+                    kernel, floats, ints, M, h, allocates, no_thrusts = sample
                     f = discrete_state.get_mutable_value(self._thrust_command_index) if allocates else no_thrusts
-                    if kernel(x, x_ref, *before, u, *after, f):
+                    if kernel(x, x_ref, floats, ints, M, h, u, f):
                         if allocates or self._allocation is None:
                             return
                         self._allocation.CalcThrustCommandFloats(

@@ -32,7 +32,7 @@ closed form Rz(offset + sign q_yaw) that `find_yaw_map` fits and verifies agains
 plant's kinematics (frames by name; for the suspended platform Rz(pi/2 - q3), for the planar
 mechanism the constant Rz(pi/2)); without one, and on AutoDiffXd, the plant's kinematics.
 The float path of the four-thruster closed form with that rotation is compiled (numba,
-`_closed_form_kernel`, the same operations in the same order) after COMPILE_AFTER_CALLS calls;
+`closed_form_kernel`, the same operations in the same order) after COMPILE_AFTER_CALLS calls;
 the Python path stays its reference (docs/performance.md).
 
 Everything after the allocation is a Drake C++ primitive (FirstOrderLowPassFilter,
@@ -212,7 +212,7 @@ def _zero_wrench_margin(B, f_min, f_max) -> float:
 # (with `_largest_scale`) in the same order, so the same floats, written into f (4,): a caller's
 # array, not a new one, which spares numba's boxing of a returned array (about 1 us a call).
 # Compiled when first taken up and cached on disk (docs/performance.md).
-def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f):  # pragma: no cover
+def closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, f_max, f):  # pragma: no cover
     c, s = math.cos(angle), math.sin(angle)
     fx, fy, tz = u[0], u[1], u[2]
     fx, fy = c * fx - s * fy, s * fx + c * fy  # R_PC [fx, fy]
@@ -257,7 +257,7 @@ def _closed_form_kernel(u, angle, Q, low, high, nvec, tau_low, tau_high, f_min, 
             f[i] = min(max(f[i], f_min), f_max)
 
 
-_COMPILED = {}  # "closed_form": the compiled _closed_form_kernel, or None without numba
+_COMPILED = {}  # "closed_form": the compiled closed_form_kernel, or None without numba
 # Calls of the Python float path before an allocation takes up the compiled kernel
 # (drake_pfl/systems/compiled.py).
 COMPILE_AFTER_CALLS = compiled.COMPILE_AFTER_CALLS
@@ -268,12 +268,12 @@ def _warm_up_closed_form():
 
 
 def compiled_closed_form():
-    """`_closed_form_kernel` compiled by numba (cached on disk), or None when numba is not
+    """`closed_form_kernel` compiled by numba (cached on disk), or None when numba is not
     installed or DRAKE_PFL_NO_NUMBA is set (then the float path stays in Python)."""
     return compiled.compiled(
         _COMPILED,
         "closed_form",
-        _closed_form_kernel,
+        closed_form_kernel,
         _warm_up_closed_form,
         what="ThrustAllocation: the compiled kernel",
         fallback="Python",

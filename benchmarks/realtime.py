@@ -14,7 +14,11 @@ times depend on both, ratios much less.
   floors         plant + actuation + a C++ ZeroOrderHold at 1 kHz (fed a constant);
                  the same with a trivial Python LeafSystem at 1 kHz instead of the hold
                  (reads the state, sets a wrench of zeros): what any Python controller
-                 pays at least
+                 pays at least; and the four thrusters' motors, limits and rotors (Drake's
+                 C++ systems, as the thruster loop has them) fed a constant command through a
+                 C++ hold: the floor under the thruster loop's same target. Every
+                 configuration with events takes simulate()'s largest step, a hair above the
+                 period (no sliver steps; the plant alone has no events)
   simulate()     the closed loop of `drake_pfl.studies.simulate.simulate` (whatever the
                  builder wires today, loggers and divergence monitor included); also on the
                  four thrusters (diagrams/case_a_thrusters.yaml, the same 30 s), which the
@@ -60,6 +64,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
+from drake_pfl.builder import AddActuation, AddPlant
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import MAX_STEP_HAIR, simulate
@@ -116,6 +121,16 @@ def build(scenario, kind: str):
         add_mechanism(plant, scenario.mechanism)
         plant.Finalize()
         return builder.Build(), plant
+    if kind == "zoh_thrusters":  # the thrusters' motors, limits and rotors fed a constant command
+        plant = AddPlant(builder, scenario).plant
+        motors = AddActuation(builder, plant, scenario, mixer=True)
+        builder.Connect(motors.spatial_forces, plant.get_applied_spatial_force_input_port())
+        count = scenario.thrusters.count
+        source = builder.AddSystem(ConstantVectorSource(np.full(count, 0.25 * scenario.thrusters.max_thrust)))
+        zoh = builder.AddSystem(ZeroOrderHold(period, count))
+        builder.Connect(source.get_output_port(), zoh.get_input_port())
+        builder.Connect(zoh.get_output_port(), motors.thrust_command)
+        return builder.Build(), plant
     plant, actuation = _plant_and_actuation(builder, scenario)
     if kind == "zoh":
         source = builder.AddSystem(ConstantVectorSource(np.zeros(n_u)))
@@ -151,7 +166,7 @@ def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period
     plant.SetPositions(plant_context, scenario.q0())
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    if max_step_size is None and kind == "own_hold":  # as simulate() does (see below)
+    if max_step_size is None and kind != "plant":  # as simulate() does (see below): no sliver steps
         max_step_size = scenario.simulator.max_step_size * (1 + MAX_STEP_HAIR)
     if max_step_size is not None:
         simulator.get_mutable_integrator().set_maximum_step_size(max_step_size)
@@ -479,6 +494,7 @@ def main():
         "plant alone (baseline)": lambda: run(scenario, "plant")[0],  # (wall, CPU)
         "floor: + actuation + C++ ZOH 1 kHz": lambda: run(scenario, "zoh")[0],
         "floor: + actuation + trivial Python 1 kHz": lambda: run(scenario, "python")[0],
+        "floor: + thruster motors + C++ ZOH 1 kHz": lambda: run(thrusters, "zoh_thrusters")[0],
         "closed loop, simulate()": lambda: run_simulate(scenario),
         "closed loop, simulate(), no numba": lambda: without_numba(lambda: run_simulate(scenario)),
         "closed loop, simulate(), thrusters": lambda: run_simulate(thrusters),

@@ -39,6 +39,10 @@ Two evaluations of the same law (tests/test_controller.py holds them equal):
   same operations in the same order, taken up after COMPILE_AFTER_CALLS calls; whenever
   it cannot vouch for its wrench (a refusal, a non-finite value) the Python lean path
   decides. Tests hold all three paths equal; docs/performance.md has the timings.
+- The sample kernel (numba, `_sample_kernel`): the periodic update's common case in one
+  compiled call, the chain model's M and h, `_kernel_3_2` and, with four thrusters, the
+  allocation's closed form, taken up with the compiled kernel once it equals those parts called
+  one by one, to the bit (a refusal or a state that is not finite leaves the steps above to decide).
 
 With `period`, the controller holds its wrench: u is its discrete state, updated every
 `period` seconds (offset 0, initially zero) from the inputs at that instant, and the

@@ -520,8 +520,10 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
     params = PflControllerParams(mode=mode, compensation=compensation)
     make = lambda p: PflController("suspended_platform", p, period=1e-3, thrusters=config and config())  # noqa: E731
     controller = make(params)
-    assert controller.use_compiled_kernel() and controller._sample is not None
     allocation = controller.get_thrust_allocation()
+    assert allocation is None or allocation.compiled_kernel_arguments() is None  # not taken up yet
+    assert controller.use_compiled_kernel() and controller._sample is not None
+    assert allocation is None or (allocation.compiled_kernel_arguments() is not None) == (thrusters == "four")
     assert controller._sample[5] == (thrusters == "four")  # the thrusts in the call
     signatures = len(kernel.signatures)
     calls = []

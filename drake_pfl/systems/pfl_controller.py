@@ -791,12 +791,10 @@ def PflController_(T):
                 return
             allocation = self._allocation
             allocates = allocation is not None and allocation.use_compiled_kernel()
-            if allocates:
-                yaw = allocation._yaw
-                thrusts = ((yaw.position, yaw.offset, yaw.sign), *allocation._compiled_args)
+            thrusts = allocation.compiled_kernel_arguments() if allocates else None
             chain, (M, h) = self._chain, self._mass_bias_out
             floats, ints = _pack_sample_arguments(
-                chain.chain, chain.g_W, self._compensation, self._compiled_args, thrusts if allocates else None
+                chain.chain, chain.g_W, self._compensation, self._compiled_args, thrusts
             )
             no_thrusts = np.zeros(0)
             rng = np.random.default_rng(1)

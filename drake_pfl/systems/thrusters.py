@@ -714,6 +714,16 @@ def ThrustAllocation_(T):
             (from the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""
             return self._compiled is not None
 
+        def compiled_kernel_arguments(self) -> tuple | None:
+            """What the compiled float path passes `closed_form_kernel` besides u and f: ((the yaw
+            map's position or None, its offset, its sign), Q, low, high, n, tau_low, tau_high,
+            f_min, f_max), for a caller that runs the kernel inside its own compiled call (the
+            controller's sample kernel); None until the kernel is taken up."""
+            if self._compiled is None:
+                return None
+            yaw = self._yaw
+            return ((yaw.position, yaw.offset, yaw.sign), *self._compiled_args)
+
         def use_compiled_kernel(self) -> bool:
             """Takes up the compiled kernel now if this allocation can use one; True if it does."""
             if self._compile_countdown is not None:

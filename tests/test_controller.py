@@ -565,6 +565,30 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
     with pytest.warns(UserWarning, match="differs from its parts"):
         assert stale.use_compiled_kernel()
     assert stale._sample is None and stale.evaluates_chain_model()  # the parts, one by one
+    if thrusters != "four":
+        return
+    # Kernels wrong in one branch of the parts only (what an edit of that branch leaves in a stale
+    # cache): the take-up's states reach each one, with the simulation and the experiment gains.
+    branches = {
+        "exact allocation": lambda x, x_ref, floats, u: np.abs(x - x_ref).max() < 0.05,
+        "torque clamp": lambda x, x_ref, floats, u: abs(u[2]) > floats[pfl_controller._SF_TAU_HIGH],
+        "yaw wrap": lambda x, x_ref, floats, u: abs(x[2] - x_ref[2]) > np.pi,
+    }
+    for branch, taken in branches.items():
+        experiment = dict(Kpy=[18, 18, 0.35], Kdy=[13, 13, 0.15], Kpc=[6, 6], Kdc=[0.25, 0.25])  # Fig. 10a's
+        for gains in (params, dataclasses.replace(params, **experiment)):
+
+            def wrong_there(x, x_ref, floats, ints, M, h, u, f, taken=taken):
+                ok = real()(x, x_ref, floats, ints, M, h, u, f)
+                if ok and taken(x, x_ref, floats, u):
+                    f[0] = np.nextafter(f[0], np.inf)
+                return ok
+
+            monkeypatch.setattr(pfl_controller, "compiled_sample_kernel", lambda: wrong_there)
+            stale = make(gains)
+            with pytest.warns(UserWarning, match="differs from its parts"):
+                assert stale.use_compiled_kernel()
+            assert stale._sample is None, branch
 
 
 def test_without_numba_the_lean_path_stays_in_python(monkeypatch):

@@ -152,7 +152,7 @@ def test_every_compiled_kernel_is_in_one_workers_share():
         shares = kernel_shares(count)
         assert len(shares) == count and sorted(c for share in shares for c in share) == list(range(len(KERNEL_CHAINS)))
     # On two workers the chain model's kernels, then the sample kernel, which links them and the
-    # law's and the allocation's (compiled early on the other worker).
+    # law's and the allocation's (on the other worker's share).
     assert kernel_shares(2)[0] == [0, len(KERNEL_CHAINS) - 1]
 
 

@@ -29,7 +29,9 @@ KERNEL_CHAINS = (
     (("pfl_controller", "compiled_kernel_3_2"),),
     (("thrusters", "compiled_closed_form"),),
     (("chain_model", "compiled_basis_kernel"),),
-    (("pfl_controller", "compiled_sample_kernel"),),  # links mass_bias, kernel_3_2 and closed_form
+    # links mass_bias (above, on its worker) and kernel_3_2 and closed_form (compiled again here if
+    # the other worker has not cached them yet: a duplicate on a fresh install, never a wrong kernel)
+    (("pfl_controller", "compiled_sample_kernel"),),
 )  # fmt: skip
 KERNEL_CHAIN_SECONDS = (9.4, 2.8, 2.1, 2.1, 0.9, 1.7, 0.8)
 

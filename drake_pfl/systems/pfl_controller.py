@@ -777,15 +777,38 @@ def PflController_(T):
             return self.evaluates_compiled()
 
         # Seeded states near seeded references at which the sample kernel is checked against its
-        # parts called one by one (as `_calc_wrench_compiled` and the allocation do), to the bit.
-        SAMPLE_VERIFY_STATES = 8
+        # parts called one by one (as `_calc_wrench_compiled` and the allocation do), to the bit:
+        # SAMPLE_VERIFY_STATES of each kind (`_sample_verify_states`).
+        SAMPLE_VERIFY_STATES = 4
+
+        def _sample_verify_states(self):
+            """(x, x_ref) pairs that take the parts down each of their branches whatever the
+            gains: errors small enough for an exact (feasible) allocation, moderate ones, joint
+            speeds of tens of rad/s (wrenches beyond the thrusters': the scaled allocation), yaw
+            errors beyond pi (the wrap) and yaw rates of hundreds of rad/s (a torque beyond the
+            thrusters': the clamp); each kind SAMPLE_VERIFY_STATES times, seeded."""
+            rng, n = np.random.default_rng(1), self._n
+            for kind in ("small", "moderate", "fast", "wrapped", "spinning"):
+                for _ in range(self.SAMPLE_VERIFY_STATES):
+                    x_ref = np.concatenate([rng.uniform(-0.5, 0.5, n), np.zeros(n)])
+                    x = x_ref + rng.normal(0.0, 0.002 if kind == "small" else 0.2, 2 * n)
+                    if kind == "fast":
+                        x[n:] = rng.normal(0.0, 20.0, n)
+                    for i in self._wrap_list:  # the yaw positions
+                        if kind == "wrapped":
+                            x[i] = x_ref[i] + rng.choice((-1.0, 1.0)) * rng.uniform(math.pi + 0.2, 2.0 * math.pi)
+                        elif kind == "spinning":
+                            x[n + i] = rng.choice((-1.0, 1.0)) * rng.uniform(300.0, 600.0)
+                    yield x, x_ref
 
         def _take_up_sample_kernel(self):
             """The periodic update's common case in one compiled call (`_sample_kernel`): M and h,
             the law and, when the allocation has its compiled closed form (taken up now too), the
-            thrusts. Kept in `_sample` only if it gives the same floats as its parts at
-            SAMPLE_VERIFY_STATES states (a stale numba cache of it would not: it does not see an
-            edit of the parts' modules); else, with a warning, the update calls the parts."""
+            thrusts. Kept in `_sample` only if it gives the same floats as its parts at the
+            states of `_sample_verify_states`, which reach each branch of the parts (a stale numba
+            cache of it, which does not see an edit of the parts' modules, shows there when the
+            edit changes a result in any of those branches); else, with a warning, the update
+            calls the parts."""
             kernel = compiled_sample_kernel()
             if kernel is None:
                 return
@@ -797,11 +820,8 @@ def PflController_(T):
                 chain.chain, chain.g_W, self._compensation, self._compiled_args, thrusts
             )
             no_thrusts = np.zeros(0)
-            rng = np.random.default_rng(1)
             acted = 0
-            for _ in range(self.SAMPLE_VERIFY_STATES):
-                x_ref = np.concatenate([rng.uniform(-0.5, 0.5, self._n), np.zeros(self._n)])
-                x = x_ref + rng.normal(0.0, 0.2, 2 * self._n)
+            for x, x_ref in self._sample_verify_states():
                 u_parts, f_parts = np.full(3, math.nan), np.full(4 if allocates else 0, math.nan)
                 ok = self._compiled(*self._kernel_arguments(x, x_ref), u_parts)
                 if ok and allocates:
@@ -813,7 +833,8 @@ def PflController_(T):
                 if not same:
                     warnings.warn(
                         "PflController: the compiled sample kernel differs from its parts (a stale numba cache? "
-                        "clear drake_pfl's __pycache__); calling them one by one",
+                        "clear numba's cache of drake_pfl: drake_pfl/systems/__pycache__, or NUMBA_CACHE_DIR); "
+                        "calling them one by one",
                         stacklevel=2,
                     )
                     return

@@ -396,7 +396,7 @@ def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
     yaw, Q, low, high, nvec, tau_low, tau_high, f_min, f_max = (
         ((-1.0, 0.0, 1.0), np.zeros((4, 3)), *[np.zeros(4)] * 3, 0.0, 0.0, 0.0, 0.0)
         if allocation is None
-        else (allocation[0], *allocation[1:])
+        else allocation
     )
     floats = np.concatenate(
         [
@@ -1129,20 +1129,17 @@ def PflController_(T):
             if common:  # compiled, in the fewest calls
                 # The kernels write into the new state's own vectors (float arrays in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)
-                sample = self._sample
+                sample, acted = self._sample, False
                 if sample is not None:  # one call (`_sample_kernel`); False: the steps below decide
                     kernel, floats, ints, M, h, allocates, no_thrusts = sample
                     f = discrete_state.get_mutable_value(self._thrust_command_index) if allocates else no_thrusts
-                    if kernel(x, x_ref, floats, ints, M, h, u, f):
-                        if allocates or self._allocation is None:
-                            return
-                        self._allocation.CalcThrustCommandFloats(
-                            u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
-                        )
+                    acted = kernel(x, x_ref, floats, ints, M, h, u, f)
+                    if acted and allocates:  # the thrusts too
                         return
-                w = self._calc_wrench_compiled(x, x_ref, out=u)
-                if w is not u:  # the Python path's wrench
-                    u[:] = w
+                if not acted:
+                    w = self._calc_wrench_compiled(x, x_ref, out=u)
+                    if w is not u:  # the Python path's wrench
+                        u[:] = w
             else:
                 u = self.CalcWrench(x, x_ref, self._base_acceleration_port.Eval(context) if fed else None)
                 discrete_state.set_value(self._wrench_index, u)

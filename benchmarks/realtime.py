@@ -196,15 +196,20 @@ def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period
     return times, simulator.get_num_steps_taken(), np.array(states)
 
 
-def run_simulate(scenario):
-    """(wall, CPU) time [s] of `simulate(scenario=...)`'s run: its own wall time, and the
-    process time of the call less that of a call for two samples (build and bookkeeping)."""
+def run_simulate(scenario, t_final=None):
+    """(wall, CPU) time [s] of `simulate(scenario=...)`'s run to t_final (default: its
+    duration): its own wall time (`advance`'s), and the process time of the call less that of a
+    call for two samples (build and bookkeeping). Raises unless the run completed (a diverged
+    run's time says nothing of the loop's speed)."""
     start = time.process_time()
     simulate(scenario=scenario, t_final=2.0 / scenario.controller.rate_hz)
     overhead = time.process_time() - start
     start = time.process_time()
-    result = simulate(scenario=scenario)
-    return result.wall_time_s, time.process_time() - start - overhead
+    result = simulate(scenario=scenario, t_final=t_final)
+    cpu = time.process_time() - start - overhead
+    if result.outcome != "completed":
+        raise RuntimeError(f"the benchmarked run ended {result.outcome}: {result.reason}")
+    return result.wall_time_s, cpu
 
 
 def controller_cost_us(scenario, calls=5000, *, python=False) -> float:

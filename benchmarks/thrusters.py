@@ -4,7 +4,9 @@
 
 Printed in one run, with the machine (CPU model, cores) and its load average before and after:
 
-  loop        wall and CPU time of `drake_pfl.studies.simulate.simulate` on case A with the
+  loop        wall and CPU time of `drake_pfl.studies.simulate.simulate`'s run (its build
+              and the logs' collection left out, as benchmarks/realtime.py measures the closed
+              loop: `run_simulate`) on case A with the
               ideal actuation (diagrams/case_a.yaml) and with the four thrusters
               (diagrams/case_a_thrusters.yaml), `--duration` simulated seconds each, run
               interleaved `--repeats` rounds and the best of each kept; their ratios (on a
@@ -37,10 +39,11 @@ import time
 import numpy as np
 from machine_info import load_average, machine
 from realtime import run as run_configuration
+from realtime import run_simulate
 
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import MAX_STEP_HAIR, simulate
+from drake_pfl.studies.simulate import MAX_STEP_HAIR
 from drake_pfl.systems.pfl_controller import PflController, PflControllerParams
 from drake_pfl.systems.thrusters import ThrustAllocation, ThrustAllocator, eight_thrusters, four_thrusters
 
@@ -129,11 +132,9 @@ def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, 
         best[PLANT_ALONE] = (min(best[PLANT_ALONE][0], wall), min(best[PLANT_ALONE][1], cpu))
         round_cpu[PLANT_ALONE] = cpu
         for name, scenario in scenarios.items():
-            start, cpu = time.perf_counter(), time.process_time()
-            result = simulate(scenario=scenario, t_final=duration)
-            wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-            if result.outcome != "completed":
-                raise RuntimeError(f"{name}: {result.outcome} ({result.reason})")
+            # The run alone, as benchmarks/realtime.py measures it (the build and the logs'
+            # collection left out: they are not the loop, and the plant alone has neither).
+            wall, cpu = run_simulate(scenario, t_final=duration)
             best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
             round_cpu[name] = cpu
         ratios.append(round_cpu["case_a_thrusters"] / round_cpu["case_a"])

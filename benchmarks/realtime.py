@@ -33,6 +33,15 @@ times depend on both, ratios much less.
                  kernels' cold start in fresh processes: compiled from scratch (an empty
                  numba cache) and loaded from the on-disk cache
 
+Then the same configurations (the floors, both simulate() loops and the own hold) interleaved:
+all advanced in turn `--chunk` simulated seconds at a time (0.25 s: tens of milliseconds of
+CPU), `--sweeps` sweeps of the whole duration, each configuration built afresh per sweep; each
+sweep's figure is a configuration's total CPU time over the plant alone's in that sweep. On a
+shared host a slow spell lasts seconds to minutes: whole runs one after another each meet
+their own, so their best-of figures scatter by tens of percent from run to run (1.72 and 2.13
+for the thruster loop an hour apart), while a spell that lasts longer than a few chunks hits
+every configuration alike. The targets are judged on the median of the sweeps as well.
+
 Then `max_step_size` equal to the controller period (the scenario default) against a
 hair above it, period * (1 + 1e-9), on the own-hold loop: step counts and the largest
 state difference over the run. `--profile N` prints the N most expensive functions
@@ -60,14 +69,14 @@ from pathlib import Path
 import numpy as np
 from machine_info import load_average, machine
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from drake_pfl.builder import AddActuation, AddPlant
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import MAX_STEP_HAIR, simulate
+from drake_pfl.studies.simulate import MAX_STEP_HAIR, advance, build_run, simulate
 from drake_pfl.systems.pfl_controller import PflController
 from drake_pfl.systems.platform_actuation import MakePlatformActuation
 
@@ -157,9 +166,9 @@ def build(scenario, kind: str):
     return builder.Build(), plant
 
 
-def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period=None):
-    """(wall, CPU) time [s], steps taken and (with sample_period) the plant state at
-    each multiple of it."""
+def prepare(scenario, kind: str, *, monitor=False, max_step_size=None):
+    """(simulator, plant, the plant's context) of one benchmark configuration, its state set,
+    not yet initialized."""
     diagram, plant = build(scenario, kind)
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyContextFromRoot(context)
@@ -181,6 +190,13 @@ def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period
             return succeeded
 
         simulator.set_monitor(check)
+    return simulator, plant, plant_context
+
+
+def run(scenario, kind: str, *, monitor=False, max_step_size=None, sample_period=None):
+    """(wall, CPU) time [s], steps taken and (with sample_period) the plant state at
+    each multiple of it."""
+    simulator, plant, plant_context = prepare(scenario, kind, monitor=monitor, max_step_size=max_step_size)
     times = (
         [scenario.duration]
         if sample_period is None
@@ -210,6 +226,75 @@ def run_simulate(scenario, t_final=None):
     if result.outcome != "completed":
         raise RuntimeError(f"the benchmarked run ended {result.outcome}: {result.reason}")
     return result.wall_time_s, cpu
+
+
+def interleaved(configurations: dict, duration: float, *, chunk: float = 0.25, sweeps: int = 3):
+    """CPU time of each of `configurations` ({name: a function building a fresh one and
+    returning its stepper, a function advancing it to a time}; the first is the baseline), all
+    over `duration` simulated seconds, advanced in turn `chunk` simulated seconds at a time in
+    this process: a slow spell of the machine that lasts longer than a few chunks (tens of
+    milliseconds) then hits every configuration alike, where whole runs one after another each
+    meet their own. Each sweep builds every configuration afresh (simulate()'s loops with their
+    first COMPILE_AFTER_CALLS samples on the Python path, as shipped). Returns, per sweep,
+    {name: its total CPU time / the baseline's} (and the baseline's own total CPU time [s] under
+    its name) and the chunk-by-chunk ratios of all sweeps ({name: [...]}, the spread that the
+    totals average out)."""
+    ends = np.arange(chunk, duration + 0.5 * chunk, chunk)
+    names = list(configurations)
+    baseline = names[0]
+    per_sweep, per_chunk = [], {name: [] for name in names[1:]}
+    for _ in range(sweeps):
+        steppers = {name: make() for name, make in configurations.items()}
+        total = dict.fromkeys(names, 0.0)
+        for k, t in enumerate(ends):
+            order = names[k % len(names) :] + names[: k % len(names)]  # no one always follows the same one
+            spent = {}
+            for name in order:
+                start = time.process_time()
+                steppers[name](t)
+                spent[name] = time.process_time() - start
+                total[name] += spent[name]
+            for name in names[1:]:
+                per_chunk[name].append(spent[name] / spent[baseline])
+        per_sweep.append({name: total[name] / total[baseline] for name in names[1:]})
+        per_sweep[-1][baseline] = total[baseline]  # [s] CPU over the sweep
+    return per_sweep, per_chunk
+
+
+def configuration_stepper(scenario, kind: str, **options):
+    """The stepper of a `build` configuration (as `run` sets it up): initialized, advancing its
+    Simulator; raises if it stops short of the time asked."""
+    simulator = prepare(scenario, kind, **options)[0]
+    simulator.Initialize()
+
+    def step(t):
+        status = simulator.AdvanceTo(t)
+        if status.reason() != SimulatorStatus.ReturnReason.kReachedBoundaryTime:
+            raise RuntimeError(f"{kind}: stopped: {status.FormatMessage()}")
+
+    return step
+
+
+def simulate_stepper(scenario):
+    """The stepper of simulate()'s loop of `scenario` (`build_run`): its first call goes through
+    `advance`, which initializes the run and installs simulate()'s watch (the per-step monitor),
+    the later ones through the run's Simulator, the watch still installed; raises if the run
+    stops short."""
+    run_ = build_run(scenario)
+    started = []
+
+    def step(t):
+        if not started:
+            started.append(True)
+            outcome = advance(run_, t)
+            if outcome.outcome != "completed":
+                raise RuntimeError(f"the benchmarked run ended {outcome.outcome}: {outcome.reason}")
+            return
+        status = run_.simulator.AdvanceTo(t)
+        if status.reason() != SimulatorStatus.ReturnReason.kReachedBoundaryTime:
+            raise RuntimeError(f"the benchmarked run stopped: {status.FormatMessage()}")
+
+    return step
 
 
 def controller_cost_us(scenario, calls=5000, *, python=False) -> float:
@@ -473,6 +558,10 @@ def main():
         "--profile", type=int, default=0, metavar="N", help="print the N top functions of a simulate() run"
     )
     parser.add_argument("--no-estimated", action="store_true", help="skip the estimated-state loop")
+    parser.add_argument("--sweeps", type=int, default=3, help="sweeps of the interleaved figures")
+    parser.add_argument(
+        "--chunk", type=float, default=0.25, help="simulated seconds per turn of the interleaved figures"
+    )
     parser.add_argument(
         "--duration",
         type=float,
@@ -545,6 +634,38 @@ def main():
             f"{'met' if ratio <= 2.0 else 'NOT met'}; the median of the rounds' ratios {median:.2f} "
             f"(range {min(per_round):.2f}-{max(per_round):.2f} over {len(per_round)}), "
             f"{'met' if median <= 2.0 else 'NOT met'}"
+        )
+
+    steppers = {
+        "plant alone (baseline)": lambda: configuration_stepper(scenario, "plant"),
+        "floor: + actuation + C++ ZOH 1 kHz": lambda: configuration_stepper(scenario, "zoh"),
+        "floor: + actuation + trivial Python 1 kHz": lambda: configuration_stepper(scenario, "python"),
+        "floor: + thruster motors + C++ ZOH 1 kHz": lambda: configuration_stepper(thrusters, "zoh_thrusters"),
+        "closed loop, simulate()": lambda: simulate_stepper(scenario),
+        "closed loop, simulate(), thrusters": lambda: simulate_stepper(thrusters),
+        "closed loop, own hold": lambda: configuration_stepper(scenario, "own_hold"),
+    }
+    per_sweep, per_chunk = interleaved(steppers, T, chunk=args.chunk, sweeps=args.sweeps)
+    print(
+        f"interleaved: every configuration advanced in turn {args.chunk:g} s at a time, {args.sweeps} sweeps of "
+        f"{T:g} s (CPU time / the plant alone's over the sweep; a slow spell hits all alike):"
+    )
+    plant_us = [sweep["plant alone (baseline)"] / (T * scenario.controller.rate_hz) * 1e6 for sweep in per_sweep]
+    print(
+        f"  the plant alone: {', '.join(f'{us:.1f}' for us in plant_us)} us CPU per 1 ms sample "
+        f"(whole runs above: {baseline[1] / (T * scenario.controller.rate_hz) * 1e6:.1f} us, the best)"
+    )
+    print(f"  {'configuration':44s} {'sweeps':>{7 * args.sweeps}s} {'median':>7s}  chunks' quartiles")
+    medians = {}
+    for name in per_chunk:
+        values = [sweep[name] for sweep in per_sweep]
+        medians[name] = float(np.median(values))
+        q1, q3 = np.percentile(per_chunk[name], [25, 75])
+        print(f"  {name:44s} {''.join(f'{v:7.2f}' for v in values)} {medians[name]:7.2f}  {q1:.2f}-{q3:.2f}")
+    for name in ("closed loop, own hold", "closed loop, simulate()", "closed loop, simulate(), thrusters"):
+        print(
+            f"  target <= 2.0 x the plant alone (CPU, interleaved, the median of the sweeps): {name}: "
+            f"{medians[name]:.2f}, {'met' if medians[name] <= 2.0 else 'NOT met'}"
         )
 
     print(f"max_step_size on the own-hold loop (period {period:g} s), state sampled every 10 ms:")

@@ -15,7 +15,7 @@ import time
 # compile times from scratch on the 2-core machine of docs/performance.md [s]. A worker that
 # compiles a chain writes it to numba's on-disk cache; the others load it from there (about 0.1 s
 # a kernel) instead of compiling it too. The chain model's kernels come first with the controller's
-# (mass_bias: every task's controller takes it up after 2000 samples) and the estimator's model;
+# (mass_bias: every task's controller takes it up after COMPILE_AFTER_CALLS samples) and the estimator's model;
 # its Jacobian basis, which links four of them, is a chain of its own that `kernel_shares` puts
 # last in its worker's share, so that on two workers the other worker compiles it once those four
 # are in the cache.

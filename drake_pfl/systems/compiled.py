@@ -11,9 +11,9 @@ installed, when DRAKE_PFL_NO_NUMBA is set, or when the compile fails (with one w
 A system takes its kernel up after COMPILE_AFTER_CALLS calls of its Python path: numba's import
 and the kernel's load cost about a second once per process (a compile from scratch several
 seconds, once per installation), which a short run (or a `Linearize`) would not win back. The
-count is the same in every process (whatever it ran before), so that a run's numbers do not
-depend on its history: the compiled and the Python paths agree to rounding, not to the bit
-(the chain model's M and h against Drake's).
+compiled and the Python paths agree to rounding, not to the bit (the chain model's M and h
+against Drake's), so where a run takes its kernels up moves its numbers by rounding only
+(by 1e-13 of their size or less over 3.5 s of ten shipped scenarios, docs/performance.md).
 """
 
 import os

@@ -19,7 +19,9 @@ Printed in one run, with the machine (CPU model, cores) and its load average bef
               thrusters=)`). Then the floor, without a controller (half the duration): the
               ideal actuation, the thruster motors as the loop adds them (AddThrusterMotors:
               motor lag, limits, rotors, fed held commands) and the `thrusters` block with its
-              own allocation system and hold (MakeThrusters(period=)).
+              own allocation system and hold (MakeThrusters(period=)). The three loops also
+              interleaved (`--sweeps` sweeps, benchmarks/realtime.py's `interleaved`: each
+              advanced in turn 0.25 s at a time), each over the ideal loop: the steadier figure.
               (`simulate` logs the thrust and the command only; `u_realized` is computed from
               them after the run, `realized_wrench`.)
   per call    `ThrustAllocator.solve_closed_form` (four thrusters) and `solve_qp` (eight),
@@ -38,8 +40,8 @@ import time
 
 import numpy as np
 from machine_info import load_average, machine
+from realtime import interleaved, run_simulate, simulate_stepper
 from realtime import run as run_configuration
-from realtime import run_simulate
 
 from drake_pfl.model import get_mechanism
 from drake_pfl.scenario import load_scenario
@@ -108,15 +110,20 @@ def allocation_figures(calls: int) -> list[tuple[str, float]]:
     return rows
 
 
+def no_lag_scenario(scenario):
+    """`scenario` with its motors' time constant 0: what the motor lag's four states cost."""
+    no_lag = copy.deepcopy(scenario)
+    no_lag.thrusters.time_constant = 0.0
+    return no_lag
+
+
 def loop_figures(duration: float, repeats: int) -> tuple[dict[str, tuple[float, float]], list[float], list[float]]:
     """(wall, CPU) seconds, best of `repeats`, per configuration (and the plant alone, the
     performance issue's baseline: benchmarks/realtime.py's); each round's CPU ratio thrusters /
     ideal (the two run back to back, so a slow spell of the machine hits both), and thrusters /
     plant alone."""
     scenarios = {name: load_scenario(name) for name in ("case_a", "case_a_thrusters")}
-    no_lag = copy.deepcopy(scenarios["case_a_thrusters"])
-    no_lag.thrusters.time_constant = 0.0  # what the motor lag's four states cost
-    scenarios["case_a_thrusters, no motor lag"] = no_lag
+    scenarios["case_a_thrusters, no motor lag"] = no_lag_scenario(scenarios["case_a_thrusters"])
     # numba's import and the kernels' load, once per process (runs take them up after
     # COMPILE_AFTER_CALLS samples).
     PflController("suspended_platform", PflControllerParams()).use_compiled_kernel()
@@ -213,6 +220,7 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="rounds of the loop runs (best kept)")
     parser.add_argument("--calls", type=int, default=2000, help="calls per round of the per-call figures")
     parser.add_argument("--no-loop", action="store_true", help="only the per-call figures")
+    parser.add_argument("--sweeps", type=int, default=3, help="sweeps of the interleaved loop figures")
     args = parser.parse_args(argv)
     print(f"machine: {machine()}")
     print(f"load average before: {load_average()}")
@@ -241,6 +249,23 @@ def main(argv=None) -> None:
             f"({lag_cpu / ideal_cpu:.2f} x ideal: the lag's four states cost "
             f"{1e6 * (thrusters_cpu - lag_cpu) / (per_s * 1000):.0f} us per 1 ms sample)"
         )
+        # The same loops interleaved (benchmarks/realtime.py's `interleaved`: every one advanced
+        # in turn 0.25 s at a time, so that a slow spell of the host hits them alike), against
+        # the ideal loop.
+        ideal_scenario, thruster_scenario = (load_scenario(name) for name in ("case_a", "case_a_thrusters"))
+        steppers = {
+            "case_a": lambda: simulate_stepper(ideal_scenario),
+            "case_a_thrusters": lambda: simulate_stepper(thruster_scenario),
+            "case_a_thrusters, no motor lag": lambda: simulate_stepper(no_lag_scenario(thruster_scenario)),
+        }
+        per_sweep, _ = interleaved(steppers, args.duration, sweeps=args.sweeps)
+        sweeps = f"{args.sweeps} sweep{'s' if args.sweeps != 1 else ''}"
+        print(f"  interleaved, {sweeps} of {args.duration:g} s (CPU / the ideal loop's over each sweep):")
+        for name in ("case_a_thrusters", "case_a_thrusters, no motor lag"):
+            values = [sweep[name] for sweep in per_sweep]
+            met = "met" if np.median(values) <= 1.2 else "NOT met"
+            verdict = "" if "lag" in name else f" (target <= 1.2: {met})"
+            print(f"    {name:31s} {' '.join(f'{v:.3f}' for v in values)}, median {np.median(values):.3f}{verdict}")
         floor = primitive_floor(args.duration / 2, args.repeats)
         ideal_floor = floor["ideal actuation"]
         print(

@@ -239,7 +239,8 @@ def main(argv=None) -> None:
         )
         plant_cpu = best[PLANT_ALONE][1]
         print(
-            f"  case_a_thrusters / plant alone (issue 10's baseline, target <= 2.0): best of each "
+            f"  case_a_thrusters / plant alone over these {args.duration:g} s (issue 10's baseline; its 2.0 "
+            f"is judged on 30 s, benchmarks/realtime.py): best of each "
             f"{thrusters_cpu / plant_cpu:.2f}; per round median {np.median(over_plant):.2f}, "
             f"range {min(over_plant):.2f}-{max(over_plant):.2f}"
         )

@@ -1,6 +1,6 @@
 """Campaign speed: a windy run against a calm one, and 2 local workers against 1.
 
-    python benchmarks/campaign.py [--runs 6] [--duration 10]
+    python benchmarks/campaign.py [--runs 6] [--duration 10] [--repeats 3]
 
 Campaigns around case A (diagrams/case_a.yaml, PFL-C, true state) of `--runs` runs of
 `--duration` s each, identical but for the wind: none (calm), or a steady 6 m/s towards +x over
@@ -14,6 +14,11 @@ held over each controller period). Printed:
   2 / 1 workers   the calm campaign's wall time on one worker over that on two (a speed-up;
                   the machine's cores bound it)
 
+The four campaigns run in turn, `--repeats` rounds: each ratio is printed as the median of the
+rounds' own ratios (the campaigns of a round back to back, so a slow spell of the host tends to
+hit a round whole) and from the best time of each. A single round's figures move by more than
+the target's margin on this shared host (1.14 and 1.51 back to back).
+
 with the machine and its load average before and after (benchmarks/machine_info.py). Every
 campaign runs into a fresh temporary folder. Targets (issue 10): windy <= 1.3 x calm; two
 workers >= 1.35 x one on a 2-core machine.
@@ -25,6 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from machine_info import load_average, machine
 
 from drake_pfl.studies.campaign import run_campaign
@@ -67,27 +73,56 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=6)
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="rounds of the four campaigns, run in turn (medians and best kept)"
+    )
     args = parser.parse_args()
     print(machine())
     print(f"load average before: {load_average()}")
+    kinds = ("calm, 1 worker", "windy, 1 worker", "windy, sampled drag", "calm, 2 workers")
+    rounds = []  # per round {kind: (wall, CPU)}: the four back to back, so a slow spell hits a round whole
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        calm = campaign_file(tmp, "calm", args.runs, args.duration, None)
-        windy = campaign_file(tmp, "windy", args.runs, args.duration, 6.0)
-        calm_1 = timed(calm, tmp / "calm_1", 1)
-        windy_1 = timed(windy, tmp / "windy_1", 1)
-        sampled = campaign_file(tmp, "sampled", args.runs, args.duration, 6.0, drag_update="sampled")
-        sampled_1 = timed(sampled, tmp / "sampled_1", 1)
-        calm_2 = timed(calm, tmp / "calm_2", 2)
+        files = {
+            "calm, 1 worker": (campaign_file(tmp, "calm", args.runs, args.duration, None), 1),
+            "windy, 1 worker": (campaign_file(tmp, "windy", args.runs, args.duration, 6.0), 1),
+            "windy, sampled drag": (
+                campaign_file(tmp, "sampled", args.runs, args.duration, 6.0, drag_update="sampled"),
+                1,
+            ),
+        }
+        files["calm, 2 workers"] = (files["calm, 1 worker"][0], 2)
+        for k in range(args.repeats):
+            rounds.append(
+                {
+                    kind: timed(path, tmp / f"{k}_{i}", workers)
+                    for i, (kind, (path, workers)) in enumerate(files.items())
+                }
+            )
     n = f"{args.runs} runs of {args.duration:g} s of case A"
-    print(f"\ncampaigns of {n} (wall | CPU of the workers):")
-    print(f"  calm, 1 worker       {calm_1[0]:7.2f} s | {calm_1[1]:7.2f} s")
-    print(f"  windy, 1 worker      {windy_1[0]:7.2f} s | {windy_1[1]:7.2f} s")
-    print(f"  windy, sampled drag  {sampled_1[0]:7.2f} s | {sampled_1[1]:7.2f} s")
-    print(f"  calm, 2 workers      {calm_2[0]:7.2f} s | {calm_2[1]:7.2f} s")
-    print(f"  windy / calm         {windy_1[0] / calm_1[0]:7.2f}   | {windy_1[1] / calm_1[1]:7.2f}    (target <= 1.3)")
-    print(f"  sampled / calm       {sampled_1[0] / calm_1[0]:7.2f}   | {sampled_1[1] / calm_1[1]:7.2f}")
-    print(f"  2 workers / 1: speed-up {calm_1[0] / calm_2[0]:.2f} on wall time (target >= 1.35)")
+    print(f"\ncampaigns of {n}, {args.repeats} rounds of the four in turn (wall | CPU of the workers, best of each):")
+    best = {kind: tuple(min(r[kind][j] for r in rounds) for j in (0, 1)) for kind in kinds}
+    for kind in kinds:
+        print(f"  {kind:20s} {best[kind][0]:7.2f} s | {best[kind][1]:7.2f} s")
+
+    def ratios(num, den, j):
+        return [r[num][j] / r[den][j] for r in rounds]
+
+    for label, num, den, j, target in (
+        ("windy / calm, CPU", "windy, 1 worker", "calm, 1 worker", 1, "(target <= 1.3)"),
+        ("windy / calm, wall", "windy, 1 worker", "calm, 1 worker", 0, ""),
+        ("sampled / calm, CPU", "windy, sampled drag", "calm, 1 worker", 1, ""),
+    ):
+        values = ratios(num, den, j)
+        print(
+            f"  {label:20s} median of the rounds {np.median(values):.2f} (range {min(values):.2f}-{max(values):.2f}); "
+            f"best of each {best[num][j] / best[den][j]:.2f} {target}"
+        )
+    speedups = [r["calm, 1 worker"][0] / r["calm, 2 workers"][0] for r in rounds]
+    print(
+        f"  2 workers / 1: speed-up on wall time, median of the rounds {np.median(speedups):.2f} "
+        f"(range {min(speedups):.2f}-{max(speedups):.2f}) (target >= 1.35)"
+    )
     print(f"load average after: {load_average()}")
 
 

@@ -228,26 +228,32 @@ def run_simulate(scenario, t_final=None):
     return result.wall_time_s, cpu
 
 
-def interleaved(configurations: dict, duration: float, *, chunk: float = 0.25, sweeps: int = 3):
+def interleaved(configurations: dict, duration: float, period: float, *, chunk: float = 0.25, sweeps: int = 3):
     """CPU time of each of `configurations` ({name: a function building a fresh one and
     returning its stepper, a function advancing it to a time}; the first is the baseline), all
     over `duration` simulated seconds, advanced in turn `chunk` simulated seconds at a time in
     this process: a slow spell of the machine that lasts longer than a few chunks (tens of
     milliseconds) then hits every configuration alike, where whole runs one after another each
-    meet their own. Each sweep builds every configuration afresh (simulate()'s loops with their
-    first COMPILE_AFTER_CALLS samples on the Python path, as shipped). Returns, per sweep,
-    {name: its total CPU time / the baseline's} (and the baseline's own total CPU time [s] under
-    its name) and the chunk-by-chunk ratios of all sweeps ({name: [...]}, the spread that the
-    totals average out)."""
-    ends = np.arange(chunk, duration + 0.5 * chunk, chunk)
+    meet their own. `chunk` must be a whole number of controller periods (`period`), so that
+    every turn ends at a sample (elsewhere the loops would take a sliver step there that a whole
+    run does not); the last turn ends at `duration`, rounded to a sample. Each sweep builds every
+    configuration afresh (simulate()'s loops with their first COMPILE_AFTER_CALLS samples on the
+    Python path, as shipped). Returns, per sweep, {name: its total CPU time / the baseline's};
+    the chunk-by-chunk ratios of all sweeps ({name: [...]}, the spread that the totals average
+    out); and the baseline's total CPU time [s] per sweep."""
+    per_chunk_samples = round(chunk / period)
+    if per_chunk_samples < 1 or abs(per_chunk_samples * period - chunk) > 1e-9 * chunk:
+        raise ValueError(f"--chunk is {chunk:g} s; allowed: a whole number of controller periods of {period:g} s")
+    samples = round(duration / period)
+    ends = [min(k, samples) * period for k in range(per_chunk_samples, samples + per_chunk_samples, per_chunk_samples)]
     names = list(configurations)
     baseline = names[0]
-    per_sweep, per_chunk = [], {name: [] for name in names[1:]}
+    per_sweep, per_chunk, baseline_cpu = [], {name: [] for name in names[1:]}, []
     for _ in range(sweeps):
         steppers = {name: make() for name, make in configurations.items()}
         total = dict.fromkeys(names, 0.0)
         for k, t in enumerate(ends):
-            order = names[k % len(names) :] + names[: k % len(names)]  # no one always follows the same one
+            order = names[k % len(names) :] + names[: k % len(names)]  # each configuration leads in turn
             spent = {}
             for name in order:
                 start = time.process_time()
@@ -257,8 +263,8 @@ def interleaved(configurations: dict, duration: float, *, chunk: float = 0.25, s
             for name in names[1:]:
                 per_chunk[name].append(spent[name] / spent[baseline])
         per_sweep.append({name: total[name] / total[baseline] for name in names[1:]})
-        per_sweep[-1][baseline] = total[baseline]  # [s] CPU over the sweep
-    return per_sweep, per_chunk
+        baseline_cpu.append(total[baseline])
+    return per_sweep, per_chunk, baseline_cpu
 
 
 def configuration_stepper(scenario, kind: str, **options):
@@ -645,12 +651,12 @@ def main():
         "closed loop, simulate(), thrusters": lambda: simulate_stepper(thrusters),
         "closed loop, own hold": lambda: configuration_stepper(scenario, "own_hold"),
     }
-    per_sweep, per_chunk = interleaved(steppers, T, chunk=args.chunk, sweeps=args.sweeps)
+    per_sweep, per_chunk, plant_cpu = interleaved(steppers, T, period, chunk=args.chunk, sweeps=args.sweeps)
     print(
         f"interleaved: every configuration advanced in turn {args.chunk:g} s at a time, {args.sweeps} sweeps of "
         f"{T:g} s (CPU time / the plant alone's over the sweep; a slow spell hits all alike):"
     )
-    plant_us = [sweep["plant alone (baseline)"] / (T * scenario.controller.rate_hz) * 1e6 for sweep in per_sweep]
+    plant_us = [cpu / (T * scenario.controller.rate_hz) * 1e6 for cpu in plant_cpu]
     print(
         f"  the plant alone: {', '.join(f'{us:.1f}' for us in plant_us)} us CPU per 1 ms sample "
         f"(whole runs above: {baseline[1] / (T * scenario.controller.rate_hz) * 1e6:.1f} us, the best)"

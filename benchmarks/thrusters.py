@@ -259,7 +259,8 @@ def main(argv=None) -> None:
             "case_a_thrusters": lambda: simulate_stepper(thruster_scenario),
             "case_a_thrusters, no motor lag": lambda: simulate_stepper(no_lag_scenario(thruster_scenario)),
         }
-        per_sweep, _ = interleaved(steppers, args.duration, sweeps=args.sweeps)
+        period = 1.0 / ideal_scenario.controller.rate_hz
+        per_sweep, _, _ = interleaved(steppers, args.duration, period, sweeps=args.sweeps)
         sweeps = f"{args.sweeps} sweep{'s' if args.sweeps != 1 else ''}"
         print(f"  interleaved, {sweeps} of {args.duration:g} s (CPU / the ideal loop's over each sweep):")
         for name in ("case_a_thrusters", "case_a_thrusters, no motor lag"):

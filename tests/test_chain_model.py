@@ -382,7 +382,7 @@ def test_unsupported_plants_have_no_chain_model():
 
 
 def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged(monkeypatch):
-    """30 s of case_a_estimated would be the full check; 4 s cover the take-up (sample 2000)."""
+    """30 s of case_a_estimated would be the full check; 4 s cover the take-up (at COMPILE_AFTER_SAMPLES samples)."""
     import drake_pfl.builder as builder
     from drake_pfl.systems.chain_model import compiled_model_kernel
 

@@ -35,9 +35,7 @@ OUTCOMES = {
 }
 COVARIANCE_LOG_PERIOD = 0.01  # [s], rounded up to a whole number of controller periods (covariance_log_period)
 # A stall: steps shorter than STALL_STEP_S for STALL_STEPS steps in a row, or less than one
-# controller period of simulated time in STALL_WALL_S of wall time (counted from the end of the
-# first step after a sample that falls short of the next one: the steps that reach a sample, the
-# common case, then read no clock).
+# controller period of simulated time in STALL_WALL_S of wall time.
 STALL_STEP_S = 1e-10
 STALL_STEPS = 2000
 STALL_WALL_S = 20.0
@@ -326,7 +324,7 @@ def advance(run: Run, t_final: float) -> Outcome:
     period = 1.0 / scenario.controller.rate_hz
     watch = {"outcome": "completed", "reason": ""}
     # The watch's running figures live in closure cells: the monitor runs at every step.
-    next_sample, t_last, short_steps, sample_wall = 0.0, 0.0, 0, 0.0
+    next_sample, t_last, short_steps, sample_wall = 0.0, 0.0, 0, time.perf_counter()
     succeeded = EventStatus.Succeeded()
 
     def stop(outcome, reason):
@@ -362,7 +360,7 @@ def advance(run: Run, t_final: float) -> Outcome:
             # at every step): the same decisions as the general path below.
             short_steps = 0
             next_sample = t + sample_step
-            sample_wall = 0.0  # the wall clock starts at the next step that falls short of a sample
+            sample_wall = perf_counter()
             if within(x_view.tolist()):
                 return succeeded
             return stop("diverged", diverged(t))
@@ -381,9 +379,7 @@ def advance(run: Run, t_final: float) -> Outcome:
                 reason = diverged(t)
                 if reason:
                     return stop("diverged", reason)
-            if not sample_wall:  # the first step since the last sample that does not reach one
-                sample_wall = perf_counter()
-            elif perf_counter() - sample_wall > STALL_WALL_S:
+            if perf_counter() - sample_wall > STALL_WALL_S:
                 return stop(
                     "stalled",
                     f"integrator stalled at t = {t:.6g} s: less than one controller period "
@@ -391,7 +387,7 @@ def advance(run: Run, t_final: float) -> Outcome:
                 )
             return succeeded
         next_sample = t + sample_step
-        sample_wall = 0.0
+        sample_wall = perf_counter()
         reason = diverged(t)
         if reason:
             return stop("diverged", reason)

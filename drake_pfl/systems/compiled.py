@@ -13,14 +13,14 @@ and the kernel's load cost about a second once per process (a compile from scrat
 seconds, once per installation), which a short run (or a `Linearize`) would not win back. The
 compiled and the Python paths agree to rounding, not to the bit (the chain model's M and h
 against Drake's), so where a run takes its kernels up moves its numbers by rounding only
-(by 1e-13 of their size or less over 3.5 s of ten shipped scenarios, docs/performance.md).
+(by 2.3e-13 of their size or less over 3.5 s of ten shipped scenarios, docs/performance.md).
 """
 
 import os
 import types
 import warnings
 
-COMPILE_AFTER_CALLS = 500  # 0.5 s of simulated time at 1 kHz
+COMPILE_AFTER_CALLS = 500  # 0.5 s of a 1 kHz loop; about 0.17 s of the exact drag (three calls per RK3 step)
 
 
 class Countdown:

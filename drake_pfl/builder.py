@@ -377,7 +377,13 @@ def AddPflController(
     period = 1.0 / scenario.controller.rate_hz if hold else None
     controller = builder.AddNamedSystem(
         name,
-        PflController(scenario.model, params, period=period, thrusters=scenario.thrusters if mixer else None),
+        PflController(
+            scenario.model,
+            params,
+            period=period,
+            thrusters=scenario.thrusters if mixer else None,
+            has_base_acceleration=scenario.crane is not None and scenario.crane.feed_forward,
+        ),
     )
     return ControllerBlock(
         controller,

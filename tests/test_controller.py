@@ -446,7 +446,7 @@ def test_compiled_path_on_kept_buffers_equals_fresh_arrays_and_is_the_sampled_up
     if kernel is None:
         pytest.skip("numba not installed")
     params = PflControllerParams(mode=mode, compensation=compensation)
-    controller = PflController("suspended_platform", params, period=1e-3)
+    controller = PflController("suspended_platform", params, period=1e-3, has_base_acceleration=True)
     assert controller.use_compiled_kernel() and controller.evaluates_chain_model()
     assert controller._chain.mass_and_bias(np.zeros(10), out=controller._mass_bias_out)[0].flags.f_contiguous
     signatures = len(kernel.signatures)
@@ -741,3 +741,39 @@ def test_autodiff_copy_carries_the_period():
 def test_bad_period_is_rejected(period):
     with pytest.raises(ValueError, match="period must be positive and finite"):
         PflController("planar_double_pendulum", PflControllerParams(), period=period)
+
+
+def test_the_base_acceleration_input_exists_only_when_asked_for():
+    """As Drake's InverseDynamicsController declares its reference acceleration: without
+    has_base_acceleration the controller has its two inputs only and the getter says how to get
+    the third; with it, an unconnected input is zero (the same held wrench to the bit) and a fed
+    one changes the wrench; the AutoDiffXd copy (Linearize) keeps the port; the builder declares
+    it for a crane with feed_forward only."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_pfl.builder import AddPflController
+    from drake_pfl.scenario import load_scenario
+
+    params = PflControllerParams(mode="pfl_c")
+    plain = PflController("suspended_platform", params, period=1e-3)
+    fed = PflController("suspended_platform", params, period=1e-3, has_base_acceleration=True)
+    assert plain.num_input_ports() == 2 and fed.num_input_ports() == 3
+    with pytest.raises(RuntimeError, match=r"no base_acceleration_W input port; construct it with has_base_acce"):
+        plain.get_base_acceleration_input_port()
+    assert fed.get_base_acceleration_input_port().get_name() == "base_acceleration_W"
+    x = np.concatenate(([0.1, -0.2, 0.3, 0.05, -0.1], np.full(5, 0.2)))
+    updates = []
+    for controller in (plain, fed):
+        context = controller.CreateDefaultContext()
+        controller.get_state_input_port().FixValue(context, x)
+        controller.get_reference_input_port().FixValue(context, np.zeros(10))
+        updates.append(controller.EvalUniquePeriodicDiscreteUpdate(context).value(0).copy())
+    np.testing.assert_array_equal(updates[0], updates[1])  # unconnected: zero
+    fed.get_base_acceleration_input_port().FixValue(context, [0.5, -1.0, 0.0])
+    assert np.abs(fed.EvalUniquePeriodicDiscreteUpdate(context).value(0) - updates[1]).max() > 1e-3
+    assert fed.ToAutoDiffXd().num_input_ports() == 3 and plain.ToAutoDiffXd().num_input_ports() == 2
+    for name, feed_forward in (("crane_pfl_c", False), ("crane_pfl_c_feed_forward", True)):
+        scenario = load_scenario(name)
+        assert scenario.crane.feed_forward is feed_forward
+        block = AddPflController(DiagramBuilder(), scenario)
+        assert block.controller.num_input_ports() == (3 if feed_forward else 2)

@@ -269,7 +269,9 @@ def test_plumb_set_point_is_an_equilibrium_of_the_feed_forward_law_and_q0_is_not
         plant = builder.AddSystem(make_plant(FIXED))
         actuation = builder.AddSystem(MakePlatformActuation(plant, FIXED))
         wrench, poses = actuation.GetInputPort("wrench"), actuation.GetInputPort("body_poses")
-        controller = builder.AddSystem(PflController(FIXED.name, PflControllerParams(mode="pfl_c")))
+        controller = builder.AddSystem(
+            PflController(FIXED.name, PflControllerParams(mode="pfl_c"), has_base_acceleration=True)
+        )
         builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
         builder.Connect(controller.get_wrench_output_port(), wrench)
         builder.Connect(plant.get_body_poses_output_port(), poses)

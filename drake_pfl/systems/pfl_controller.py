@@ -503,7 +503,9 @@ def PflController_(T):
     class Impl(LeafSystem_[T]):
         """Standard PFL or PFL with coupling for a `Mechanism`.
 
-        Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n.
+        Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n; with
+        `has_base_acceleration`, also `base_acceleration_W` (size 3: the suspension point's
+        acceleration in the world, fed forward; unconnected, zero).
         Output port: `wrench` u (size n_u), in the yaw-free cable frame C: computed from
         the inputs (direct feedthrough) without `period`; with `period` [s], the wrench
         held since the last sample (the system's discrete state). With `period` and
@@ -520,6 +522,7 @@ def PflController_(T):
             params: PflControllerParams,
             period: float | None = None,
             thrusters=None,
+            has_base_acceleration: bool = False,
             converter=None,
         ):
             LeafSystem_[T].__init__(self, converter)
@@ -531,6 +534,7 @@ def PflController_(T):
                 raise ValueError(f"PflController: period must be positive and finite, got {period!r}")
             self._mechanism_name = mechanism_name
             self._period = period
+            self._has_base_acceleration = bool(has_base_acceleration)
             self._thrusters = copy.deepcopy(thrusters)
             if thrusters is not None:
                 thrusters.check(Checker("thrusters config"))
@@ -581,9 +585,13 @@ def PflController_(T):
                 self._setup_lean_path(gains)
             self._state_port = self.DeclareVectorInputPort("state", 2 * n)
             self._reference_port = self.DeclareVectorInputPort("reference", 2 * n)
-            # Optional: the acceleration of the suspension point in the world (a crane's trolley),
-            # fed forward as the uniform inertial field it makes (docs/crane.md); unconnected, zero.
-            self._base_acceleration_port = self.DeclareVectorInputPort("base_acceleration_W", 3)
+            # Only when asked for (as Drake's InverseDynamicsController declares its reference
+            # acceleration): the acceleration of the suspension point in the world (a crane's
+            # trolley), fed forward as the uniform inertial field it makes (docs/crane.md);
+            # unconnected, zero. Without it the sampled update asks no port whether it is fed.
+            self._base_acceleration_port = (
+                self.DeclareVectorInputPort("base_acceleration_W", 3) if has_base_acceleration else None
+            )
             if period is None:
                 # u depends on the two inputs only (not on time): the cached value is
                 # reused between the publish and the discrete update of one sample time.
@@ -605,7 +613,13 @@ def PflController_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
-                self, other._mechanism_name, other._params, other._period, other._thrusters, converter=converter
+                self,
+                other._mechanism_name,
+                other._params,
+                other._period,
+                other._thrusters,
+                other._has_base_acceleration,
+                converter=converter,
             )
 
         def get_state_input_port(self):
@@ -618,6 +632,13 @@ def PflController_(T):
             return self._wrench_port
 
         def get_base_acceleration_input_port(self):
+            """The `base_acceleration_W` input (a_W of the suspension point [m/s^2]); only a
+            controller built with has_base_acceleration=True has one."""
+            if self._base_acceleration_port is None:
+                raise RuntimeError(
+                    "PflController: no base_acceleration_W input port; construct it with "
+                    "has_base_acceleration=True (the builder does for crane.feed_forward: true)"
+                )
             return self._base_acceleration_port
 
         def get_thrust_command_output_port(self):
@@ -1114,7 +1135,7 @@ def PflController_(T):
 
         def _base_acceleration(self, context):
             port = self._base_acceleration_port
-            return port.Eval(context) if port.HasValue(context) else None
+            return port.Eval(context) if port is not None and port.HasValue(context) else None
 
         def _CalcWrench(self, context, output):
             x = self._state_port.Eval(context)
@@ -1124,7 +1145,8 @@ def PflController_(T):
         def _UpdateWrench(self, context, discrete_state):
             x = self._state_port.Eval(context)
             x_ref = self._reference_port.Eval(context)
-            fed = self._base_acceleration_port.HasValue(context)
+            port = self._base_acceleration_port
+            fed = port is not None and port.HasValue(context)
             common = self._chain is not None and not fed
             if common:  # compiled, in the fewest calls
                 # The kernels write into the new state's own vectors (float arrays in place).
@@ -1141,7 +1163,7 @@ def PflController_(T):
                     if w is not u:  # the Python path's wrench
                         u[:] = w
             else:
-                u = self.CalcWrench(x, x_ref, self._base_acceleration_port.Eval(context) if fed else None)
+                u = self.CalcWrench(x, x_ref, port.Eval(context) if fed else None)
                 discrete_state.set_value(self._wrench_index, u)
             if self._allocation is not None:
                 if common:  # x and u are float64 arrays: the unchecked float path, into the state's vector

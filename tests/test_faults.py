@@ -177,6 +177,27 @@ def earlier_run():
     return simulate(scenario=scenario)
 
 
+@pytest.mark.parametrize("name", ["case_a_thrusters", "case_a_estimated"])
+def test_every_file_a_run_writes_is_one_the_next_run_replaces(tmp_path, name):
+    """A run with thrusters (thrusts.png) or an estimator (estimate.npz, estimation_error.png)
+    written twice into one folder: the second replaces the first, and every file the manifest
+    lists is one that marks an earlier run's folder (the thrusters' figure once did not, so a
+    second `drake-pfl simulate case_a_thrusters` refused its own folder)."""
+    from drake_pfl.studies.outputs import RUN_FILES
+
+    scenario = load_scenario(name)
+    scenario.duration = 0.05
+    result = simulate(scenario=scenario)
+    out = tmp_path / "run"
+    write_run(result, out)
+    listed = set(json.loads((out / MANIFEST).read_text())["files"])
+    assert listed <= set(RUN_FILES) and set(os.listdir(out)) <= set(RUN_FILES)
+    assert ("thrusts.pdf" in listed) == (name == "case_a_thrusters")
+    assert ("estimation_error.pdf" in listed) == (name == "case_a_estimated")
+    write_run(result, out)  # the earlier run's folder, replaced as a whole
+    assert json.loads((out / MANIFEST).read_text())["files"].keys() == listed
+
+
 def test_a_run_killed_while_writing_leaves_the_earlier_run_whole(tmp_path, earlier_run):
     out = tmp_path / "run"
     write_run(earlier_run, out)

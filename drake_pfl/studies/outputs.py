@@ -25,16 +25,18 @@ from drake_pfl.studies.plotting import plot_estimation_error, plot_joint_angles,
 
 MANIFEST = "manifest.json"
 MANIFEST_KIND = "drake-pfl run"
+# The figures a run may draw, each also as .pdf (`write_run` draws them by these names).
+RUN_FIGURES = {
+    "joint_angles.png": plot_joint_angles,
+    "wrench.png": plot_wrench,
+    "thrusts.png": plot_thrusts,  # with thrusters
+    "estimation_error.png": plot_estimation_error,  # with an estimator
+}
 # Every file a run folder may hold (an earlier run's folder is recognized by these names).
 RUN_FILES = (
     "summary.json",
     "trajectory.npz",
-    "joint_angles.png",
-    "joint_angles.pdf",
-    "wrench.png",
-    "wrench.pdf",
-    "estimation_error.png",
-    "estimation_error.pdf",
+    *(name for figure in RUN_FIGURES for name in (figure, str(Path(figure).with_suffix(".pdf")))),
     "estimate.npz",
     "meshcat.html",
     MANIFEST,
@@ -170,16 +172,16 @@ def write_run(result, out, *, meshcat=None) -> dict:
             )
         save_npz(tmp / "trajectory.npz", **arrays)
         not_drawn = {}
-        figures = [(plot_joint_angles, "joint_angles.png"), (plot_wrench, "wrench.png")]
+        figures = ["joint_angles.png", "wrench.png"]
         if result.thrusters is not None:
-            figures.append((plot_thrusts, "thrusts.png"))
+            figures.append("thrusts.png")
         if result.estimation is not None:
-            figures.append((plot_estimation_error, "estimation_error.png"))
+            figures.append("estimation_error.png")
             e = result.estimation
             save_npz(tmp / "estimate.npz", t=result.t, x_hat=e.x_hat, P_t=e.P_t, P=e.P)
-        for plot, name in figures:
+        for name in figures:
             try:
-                plot(result, tmp / name)
+                RUN_FIGURES[name](result, tmp / name)
             except (ValueError, FloatingPointError, OverflowError) as error:
                 if result.completed:
                     raise

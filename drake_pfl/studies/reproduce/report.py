@@ -9,6 +9,7 @@ files that show it. The headline counts each verdict.
 from html import escape
 from pathlib import Path
 
+from drake_pfl.studies.outputs import RUN_FIGURES
 from drake_pfl.studies.reproduce.claims import DIFFERS, MATCHES, NO_PAPER_NUMBER, headline, verdict_of
 from drake_pfl.systems.pfl_controller import CONTROLLER_MODES
 
@@ -20,7 +21,6 @@ SECTIONS = {
 CSS_CLASS = {MATCHES: "match", DIFFERS: "differ", NO_PAPER_NUMBER: "compare"}
 # The figures of a scenario, in the order shown (pairs side by side: same width).
 SCENARIO_FIGURES = ("comparison.png", "poles.png", "eigenvalues.png")
-RUN_FIGURES = ("joint_angles.png", "wrench.png", "thrusts.png", "estimation_error.png")
 STYLE = """
 html { overflow-x: hidden; }
 body { font-family: sans-serif; margin: 1.5em auto; padding: 0 1em; max-width: 1320px; box-sizing: border-box; }

@@ -272,13 +272,14 @@ def configuration_stepper(scenario, kind: str, **options):
     Simulator; raises if it stops short of the time asked."""
     simulator = prepare(scenario, kind, **options)[0]
     simulator.Initialize()
+    return lambda t: _advance_or_raise(simulator, t, kind)
 
-    def step(t):
-        status = simulator.AdvanceTo(t)
-        if status.reason() != SimulatorStatus.ReturnReason.kReachedBoundaryTime:
-            raise RuntimeError(f"{kind}: stopped: {status.FormatMessage()}")
 
-    return step
+def _advance_or_raise(simulator, t, what: str) -> None:
+    """simulator.AdvanceTo(t), raising unless it reached t (a watch stopped it, say)."""
+    status = simulator.AdvanceTo(t)
+    if status.reason() != SimulatorStatus.ReturnReason.kReachedBoundaryTime:
+        raise RuntimeError(f"{what}: stopped: {status.FormatMessage()}")
 
 
 def simulate_stepper(scenario):
@@ -296,9 +297,7 @@ def simulate_stepper(scenario):
             if outcome.outcome != "completed":
                 raise RuntimeError(f"the benchmarked run ended {outcome.outcome}: {outcome.reason}")
             return
-        status = run_.simulator.AdvanceTo(t)
-        if status.reason() != SimulatorStatus.ReturnReason.kReachedBoundaryTime:
-            raise RuntimeError(f"the benchmarked run stopped: {status.FormatMessage()}")
+        _advance_or_raise(run_.simulator, t, "the benchmarked run")
 
     return step
 

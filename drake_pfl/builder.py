@@ -382,7 +382,7 @@ def AddPflController(
             params,
             period=period,
             thrusters=scenario.thrusters if mixer else None,
-            has_base_acceleration=scenario.crane is not None and scenario.crane.feed_forward,
+            has_base_acceleration=scenario.feeds_base_acceleration,
         ),
     )
     return ControllerBlock(
@@ -642,7 +642,7 @@ def AddSuspendedPlatform(
             state = estimator.state
     for block in controllers:
         builder.Connect(state, block.state)
-        if crane is not None and scenario.crane.feed_forward:
+        if scenario.feeds_base_acceleration:
             builder.Connect(crane.trolley_acceleration_W, block.controller.get_base_acceleration_input_port())
     if actuation is not None and actuation.state is not None:
         builder.Connect(state, actuation.state)

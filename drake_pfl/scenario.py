@@ -158,6 +158,12 @@ class Scenario:
         moving_crane = self.crane is not None and self.crane.holds_plumb(self.actuation)
         return self.reference_trajectory is None and not moving_crane
 
+    @property
+    def feeds_base_acceleration(self) -> bool:
+        """Whether the controller is fed the crane's commanded trolley acceleration (its
+        `base_acceleration_W` input: crane.feed_forward, docs/crane.md)."""
+        return self.crane is not None and self.crane.feed_forward
+
     def x_ref(self) -> np.ndarray:
         n = self.num_joints
         return np.concatenate((_or_zeros(self.reference.q, n), _or_zeros(self.reference.v, n)))

@@ -1145,9 +1145,9 @@ def PflController_(T):
         def _UpdateWrench(self, context, discrete_state):
             x = self._state_port.Eval(context)
             x_ref = self._reference_port.Eval(context)
-            port = self._base_acceleration_port
-            fed = port is not None and port.HasValue(context)
-            common = self._chain is not None and not fed
+            # No call at all when the port is not declared (the common case, every sample).
+            a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)
+            common = self._chain is not None and a_W is None
             if common:  # compiled, in the fewest calls
                 # The kernels write into the new state's own vectors (float arrays in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)
@@ -1163,7 +1163,7 @@ def PflController_(T):
                     if w is not u:  # the Python path's wrench
                         u[:] = w
             else:
-                u = self.CalcWrench(x, x_ref, port.Eval(context) if fed else None)
+                u = self.CalcWrench(x, x_ref, a_W)
                 discrete_state.set_value(self._wrench_index, u)
             if self._allocation is not None:
                 if common:  # x and u are float64 arrays: the unchecked float path, into the state's vector

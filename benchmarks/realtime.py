@@ -76,7 +76,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ze
 from drake_pfl.builder import AddActuation, AddPlant
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import MAX_STEP_HAIR, advance, build_run, simulate
+from drake_pfl.studies.simulate import MAX_STEP_HAIR, advance, build_run, simulate, take_up_kernels
 from drake_pfl.systems.pfl_controller import PflController
 from drake_pfl.systems.platform_actuation import MakePlatformActuation
 
@@ -283,16 +283,18 @@ def _advance_or_raise(simulator, t, what: str) -> None:
 
 
 def simulate_stepper(scenario):
-    """The stepper of simulate()'s loop of `scenario` (`build_run`): its first call goes through
-    `advance`, which initializes the run and installs simulate()'s watch (the per-step monitor),
-    the later ones through the run's Simulator, the watch still installed; raises if the run
-    stops short."""
+    """The stepper of simulate()'s loop of `scenario` (`build_run`) over its duration: its first
+    call takes the kernels up as simulate() does for that duration (`take_up_kernels`) and goes
+    through `advance`, which initializes the run and installs simulate()'s watch (the per-step
+    monitor), the later ones through the run's Simulator, the watch still installed; raises if
+    the run stops short."""
     run_ = build_run(scenario)
     started = []
 
     def step(t):
         if not started:
             started.append(True)
+            take_up_kernels(run_, scenario.duration)
             outcome = advance(run_, t)
             if outcome.outcome != "completed":
                 raise RuntimeError(f"the benchmarked run ended {outcome.outcome}: {outcome.reason}")

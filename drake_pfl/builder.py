@@ -114,7 +114,7 @@ class WindBlock:
 class ControllerBlock:
     controller: PflController
     state: InputPort
-    reference: InputPort
+    reference: InputPort | None  # None: the controller holds the scenario's constant set point
     wrench: OutputPort
     thrust_command: OutputPort | None = None  # with the thrusters' mixer (AddPflController mixer=)
 
@@ -366,11 +366,15 @@ def AddPflController(
     name: str = CONTROLLER,
     hold: bool = False,
     mixer: bool = False,
+    reference: np.ndarray | None = None,
 ) -> ControllerBlock:
     """The PFL law of the scenario (or of `mode`) on the controller's nominal model; with `hold`,
     the wrench is held by the controller itself at controller.rate_hz (its discrete state),
     otherwise it is a direct function of the inputs. With `mixer` (and `hold`), its update also
-    allocates u to the scenario's thrusters and holds the commands (`thrust_command`)."""
+    allocates u to the scenario's thrusters and holds the commands (`thrust_command`). Given a
+    constant `reference` (q_ref, v_ref), the controller holds it itself, so that its sampled
+    update asks no port for it (`block.reference` is then None); otherwise the reference is its
+    `reference` input."""
     if mixer and not hold:
         raise ValueError("AddPflController: the mixer runs in the controller's sample; it needs hold=True")
     params = scenario.controller if mode is None else dataclasses.replace(scenario.controller, mode=mode)
@@ -383,12 +387,13 @@ def AddPflController(
             period=period,
             thrusters=scenario.thrusters if mixer else None,
             has_base_acceleration=scenario.feeds_base_acceleration,
+            reference=reference,
         ),
     )
     return ControllerBlock(
         controller,
         controller.get_state_input_port(),
-        controller.get_reference_input_port(),
+        None if reference is not None else controller.get_reference_input_port(),
         controller.get_wrench_output_port(),
         controller.get_thrust_command_output_port(),
     )
@@ -577,6 +582,9 @@ def AddSuspendedPlatform(
         return StationPorts(f"{scenario.model}_open_loop", inputs, outputs)
 
     modes = CONTROLLER_MODES if interactive else (scenario.controller.mode,)
+    # A constant set point is held by the controllers themselves (no port evaluation per sample);
+    # the station's `reference` output is the same constant. The sliders' offset moves it.
+    held_reference = scenario.x_ref() if scenario.reference_is_constant and not interactive else None
     # The sampled loop's hold: the controller's own (no extra system or event).
     controllers = [
         AddPflController(
@@ -586,6 +594,7 @@ def AddSuspendedPlatform(
             name=CONTROLLER if not interactive else f"{CONTROLLER}_{mode}",
             hold=loop == "sampled",
             mixer=mixer,
+            reference=held_reference,
         )
         for mode in modes
     ]
@@ -611,7 +620,8 @@ def AddSuspendedPlatform(
         wrench = controllers[0].wrench
         thrust_command = controllers[0].thrust_command  # None without the mixer
     for block in controllers:
-        builder.Connect(reference, block.reference)
+        if block.reference is not None:  # else the controller holds the same constant (held_reference)
+            builder.Connect(reference, block.reference)
     if mixer:
         builder.Connect(thrust_command, actuation.thrust_command)
         export(thrust_command, "thrust_command")

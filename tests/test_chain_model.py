@@ -382,7 +382,10 @@ def test_unsupported_plants_have_no_chain_model():
 
 
 def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged(monkeypatch):
-    """30 s of case_a_estimated would be the full check; 4 s cover the take-up (at COMPILE_AFTER_SAMPLES samples)."""
+    """30 s of case_a_estimated would be the full check; 4 s take the kernels up at the first
+    sample (a stretch that long does, `take_up_kernels`). To rounding: the chain model differs
+    from the model diagram in the last bits, which the filter's first samples (its initial
+    covariance large) grow to about 1e-11."""
     import drake_pfl.builder as builder
     from drake_pfl.systems.chain_model import compiled_model_kernel
 
@@ -398,8 +401,8 @@ def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged(monkeypatc
     without = collect(run, advance(run, 4.0))
     assert not run.station.GetSubsystemByName(ESTIMATOR).model_evaluates_compiled()
     assert with_chain.completed and without.completed
-    np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(with_chain.estimation.x_hat, without.estimation.x_hat, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(with_chain.estimation.x_hat, without.estimation.x_hat, rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("corrupt", [1.01, math.nan])

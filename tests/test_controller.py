@@ -777,3 +777,101 @@ def test_the_base_acceleration_input_exists_only_when_asked_for():
         assert scenario.crane.feed_forward is feed_forward
         block = AddPflController(DiagramBuilder(), scenario)
         assert block.controller.num_input_ports() == (3 if feed_forward else 2)
+
+
+def test_a_constant_reference_is_held_by_the_controller_without_a_port():
+    """Constructed with a constant reference, the controller has the state input only (the
+    getter says why), and its sampled update gives the port-fed controller's held wrench and
+    thrust commands to the bit, on the Python path and on the compiled one; its AutoDiffXd copy
+    (Linearize) holds the same reference; a reference of the wrong size or not finite is
+    refused, naming it. The builder holds the scenario's set point for a constant reference
+    only: not for a moving one, nor with play's offset input."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_pfl.builder import AddSuspendedPlatform
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.systems.thrusters import four_thrusters
+
+    params = PflControllerParams(mode="pfl_c")
+    x_ref = np.concatenate(([0.05, -0.1, 0.2, 0.0, 0.0], np.zeros(5)))
+    options = dict(period=1e-3, thrusters=four_thrusters())
+    held = PflController("suspended_platform", params, reference=x_ref, **options)
+    fed = PflController("suspended_platform", params, **options)
+    assert held.num_input_ports() == 1 and fed.num_input_ports() == 2
+    assert held.ToAutoDiffXd().num_input_ports() == 1
+    np.testing.assert_array_equal(held.constant_reference(), x_ref)
+    assert fed.constant_reference() is None
+    with pytest.raises(RuntimeError, match=r"no reference input port; it holds the constant reference"):
+        held.get_reference_input_port()
+    for bad in (x_ref[:5], np.where(np.arange(10) == 3, np.nan, x_ref)):
+        with pytest.raises(ValueError, match=r"reference must be 10 finite numbers"):
+            PflController("suspended_platform", params, reference=bad)
+
+    def updates(controller, x):
+        context = controller.CreateDefaultContext()
+        controller.get_state_input_port().FixValue(context, x)
+        if controller.constant_reference() is None:
+            controller.get_reference_input_port().FixValue(context, x_ref)
+        values = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        return [values.value(i).copy() for i in range(values.num_groups())]
+
+    states = [x for x, _ in random_states(5, 4, seed=11)]
+    for compiled_path in (False, True):
+        if compiled_path:
+            held.use_compiled_kernel(), fed.use_compiled_kernel()
+        for x in states:
+            for a, b in zip(updates(held, x), updates(fed, x)):
+                np.testing.assert_array_equal(a, b)
+    ad_held, ad_fed = held.ToAutoDiffXd(), fed.ToAutoDiffXd()
+    for a, b in zip(updates(ad_held, states[0]), updates(ad_fed, states[0])):
+        assert [v.value() for v in a] == [v.value() for v in b]
+
+    def reads_a_reference(name, **options):
+        builder = DiagramBuilder()
+        AddSuspendedPlatform(builder, load_scenario(name), **options)
+        controller = builder.Build().GetSubsystemByName("pfl_controller_pfl_c" if options else "pfl_controller")
+        return controller.HasInputPort("reference")
+
+    assert not reads_a_reference("case_a")
+    assert reads_a_reference("tracking")  # a sinusoid added: the reference input
+    assert not reads_a_reference("crane_pfl_c")  # the trolley moves, the set point does not
+    assert reads_a_reference("crane_shaped_pfl_c_thrusters")  # the plumb set point moves
+    assert reads_a_reference("case_a", interactive=True)  # play's sliders add an offset
+
+
+def test_a_stretch_long_enough_takes_the_kernels_up_at_its_start(monkeypatch):
+    """`advance` takes up, at the start of the stretch it runs, every kernel whose countdown
+    would run out within it (`take_up_kernels`: one call per controller sample), so that such a
+    stretch runs them from its first sample; a shorter stretch leaves them to their countdowns,
+    and a countdown set longer (to keep a path uncompiled) is left alone."""
+    from drake_pfl.scenario import load_scenario
+    from drake_pfl.studies.simulate import advance, build_run, take_up_kernels
+    from drake_pfl.systems import compiled, pfl_controller, state_estimator
+
+    if pfl_controller.compiled_kernel_3_2() is None or state_estimator.compiled_ekf_kernel() is None:
+        pytest.skip("numba not installed")
+    scenario = load_scenario("case_a_estimated")
+    period = 1.0 / scenario.controller.rate_hz
+    samples = compiled.COMPILE_AFTER_CALLS
+
+    def systems(run):
+        return [run.root.GetSubsystemByName(name) for name in ("pfl_controller", "state_estimator")]
+
+    run = build_run(scenario)
+    assert take_up_kernels(run, (samples - 1) * period) == []
+    assert not any(system.evaluates_compiled() for system in systems(run))
+    assert take_up_kernels(run, samples * period) == ["pfl_controller", "state_estimator"]
+    assert all(s.evaluates_compiled() and s.kernel_countdown() is None for s in systems(run))
+    assert take_up_kernels(run, 30.0) == []  # nothing left to take up
+
+    run = build_run(scenario)
+    advance(run, 10 * period)  # a short stretch: the countdowns count
+    controller, estimator = systems(run)
+    assert not controller.evaluates_compiled() and 0 < controller.kernel_countdown().left < samples
+    assert advance(run, 10 * period + samples * period).outcome == "completed"
+    assert controller.evaluates_compiled() and estimator.evaluates_compiled()
+
+    monkeypatch.setattr(state_estimator, "COMPILE_AFTER_SAMPLES", 10**9)
+    run = build_run(scenario)
+    assert take_up_kernels(run, 30.0) == ["pfl_controller"]
+    assert not systems(run)[1].evaluates_compiled()

@@ -21,6 +21,7 @@ from drake_pfl.builder import PLANT, AddSuspendedPlatform, ExportStationPorts, S
 from drake_pfl.checks import Checker
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
+from drake_pfl.systems import compiled
 from drake_pfl.systems.pfl_controller import ControllerError
 from drake_pfl.systems.thrusters import ThrustersConfig, electrical_energy, realized_wrench
 
@@ -313,9 +314,23 @@ def _plant_state_view(run: Run) -> tuple[np.ndarray, list[int]]:
     return x, [nq + plant.GetJointByName(name).velocity_start() for name in run.scenario.mechanism.joints]
 
 
+def take_up_kernels(run: Run, t_final: float) -> list[str]:
+    """Takes up now the compiled kernels of the run's systems whose countdowns would run out
+    within the stretch from the run's time to t_final (`compiled.use_compiled_kernels`, counting
+    one call per controller sample: the exact drag's countdown, three calls per step, runs out
+    sooner), so that such a stretch runs them from its first sample instead of after
+    COMPILE_AFTER_CALLS samples on the Python paths. A shorter stretch leaves them to their
+    countdowns (a short run never imports numba). The names of the systems that took them up."""
+    samples = (t_final - run.context.get_time()) * run.scenario.controller.rate_hz
+    if samples < 1:
+        return []
+    return compiled.use_compiled_kernels(run.root, math.floor(samples + 1e-6))
+
+
 def advance(run: Run, t_final: float) -> Outcome:
     """Advances `run` to t_final, watching it: the state at every controller sample and at the
-    end, and the integrator's progress at every step."""
+    end, and the integrator's progress at every step. A long stretch takes the kernels up at its
+    start (`take_up_kernels`)."""
     scenario, simulator, context = run.scenario, run.simulator, run.context
     state_port = run.station.GetOutputPort("state")
     station_context = run.station.GetMyContextFromRoot(context)
@@ -399,6 +414,7 @@ def advance(run: Run, t_final: float) -> Outcome:
         meshcat.DeleteRecording()  # a recording of this run only
         meshcat.StartRecording(frames_per_second=64.0)
     wall_start = time.perf_counter()
+    take_up_kernels(run, t_final)
     try:
         simulator.Initialize()
         if watch["outcome"] == "completed":

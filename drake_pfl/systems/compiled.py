@@ -10,7 +10,10 @@ installed, when DRAKE_PFL_NO_NUMBA is set, or when the compile fails (with one w
 
 A system takes its kernel up after COMPILE_AFTER_CALLS calls of its Python path: numba's import
 and the kernel's load cost about a second once per process (a compile from scratch several
-seconds, once per installation), which a short run (or a `Linearize`) would not win back. The
+seconds, once per installation), which a short run (or a `Linearize`) would not win back. A run
+long enough for a countdown to run out within it would take that kernel up anyway, so it does
+at its start (`use_compiled_kernels`, which `drake_pfl.studies.simulate.advance` calls for the
+stretch it runs) rather than after COMPILE_AFTER_CALLS calls on the Python path. The
 compiled and the Python paths agree to rounding, not to the bit (the chain model's M and h
 against Drake's), so where a run takes its kernels up moves its numbers by rounding only
 (by 2.3e-13 of their size or less over 3.5 s of ten shipped scenarios, docs/performance.md).
@@ -21,6 +24,25 @@ import types
 import warnings
 
 COMPILE_AFTER_CALLS = 500  # 0.5 s of a 1 kHz loop; about 0.17 s of the exact drag (three calls per RK3 step)
+
+
+def use_compiled_kernels(diagram, within: int) -> list[str]:
+    """Takes up now the compiled kernel of every system of `diagram` (and of its sub-diagrams)
+    whose countdown (its `kernel_countdown()`: the controller with its allocation, the
+    estimator, the wind's drag, a separate allocation) would run out within `within` calls;
+    the names of those that now run compiled. A countdown set longer (say, to keep a path
+    uncompiled) is left alone."""
+    from pydrake.systems.framework import Diagram
+
+    taken = []
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            taken += use_compiled_kernels(system, within)
+            continue
+        countdown = system.kernel_countdown() if hasattr(system, "kernel_countdown") else None
+        if countdown is not None and countdown.left <= within and system.use_compiled_kernel():
+            taken.append(system.get_name())
+    return taken
 
 
 class Countdown:

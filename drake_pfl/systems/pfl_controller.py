@@ -505,7 +505,10 @@ def PflController_(T):
 
         Input ports: `state` (q, v) and `reference` (q_ref, v_ref), each of size 2n; with
         `has_base_acceleration`, also `base_acceleration_W` (size 3: the suspension point's
-        acceleration in the world, fed forward; unconnected, zero).
+        acceleration in the world, fed forward; unconnected, zero). Constructed with a constant
+        `reference` (size 2n), the controller holds that set point itself, as Drake's LQR
+        controllers hold their operating point, and has no `reference` input (the sampled
+        update then asks no port for it).
         Output port: `wrench` u (size n_u), in the yaw-free cable frame C: computed from
         the inputs (direct feedthrough) without `period`; with `period` [s], the wrench
         held since the last sample (the system's discrete state). With `period` and
@@ -523,6 +526,7 @@ def PflController_(T):
             period: float | None = None,
             thrusters=None,
             has_base_acceleration: bool = False,
+            reference=None,
             converter=None,
         ):
             LeafSystem_[T].__init__(self, converter)
@@ -535,6 +539,7 @@ def PflController_(T):
             self._mechanism_name = mechanism_name
             self._period = period
             self._has_base_acceleration = bool(has_base_acceleration)
+            self._constant_reference = None if reference is None else np.array(reference, dtype=float)
             self._thrusters = copy.deepcopy(thrusters)
             if thrusters is not None:
                 thrusters.check(Checker("thrusters config"))
@@ -584,7 +589,18 @@ def PflController_(T):
             if self._lean:
                 self._setup_lean_path(gains)
             self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-            self._reference_port = self.DeclareVectorInputPort("reference", 2 * n)
+            if self._constant_reference is None:
+                self._reference_port = self.DeclareVectorInputPort("reference", 2 * n)
+                self._x_ref = None
+            else:
+                x_ref = self._constant_reference
+                if x_ref.shape != (2 * n,) or not np.isfinite(x_ref).all():
+                    raise ValueError(
+                        f"PflController: reference must be {2 * n} finite numbers (q_ref, v_ref), got {reference!r}"
+                    )
+                self._reference_port = None
+                # As the port would give it: float64 (the kernels' type), or AutoDiffXd constants.
+                self._x_ref = x_ref.copy() if T is float else np.array([AutoDiffXd(v) for v in x_ref], dtype=object)
             # Only when asked for (as Drake's InverseDynamicsController declares its reference
             # acceleration): the acceleration of the suspension point in the world (a crane's
             # trolley), fed forward as the uniform inertial field it makes (docs/crane.md);
@@ -619,6 +635,7 @@ def PflController_(T):
                 other._period,
                 other._thrusters,
                 other._has_base_acceleration,
+                other._constant_reference,
                 converter=converter,
             )
 
@@ -626,7 +643,19 @@ def PflController_(T):
             return self._state_port
 
         def get_reference_input_port(self):
+            """The `reference` input (q_ref, v_ref); a controller constructed with a constant
+            reference has none."""
+            if self._reference_port is None:
+                raise RuntimeError(
+                    "PflController: no reference input port; it holds the constant reference it was "
+                    "constructed with (construct it with reference=None for the port)"
+                )
             return self._reference_port
+
+        def constant_reference(self):
+            """The constant reference (q_ref, v_ref) this controller holds, or None if it reads
+            its `reference` input."""
+            return None if self._constant_reference is None else self._constant_reference.copy()
 
         def get_wrench_output_port(self):
             return self._wrench_port
@@ -937,6 +966,11 @@ def PflController_(T):
             ).tolist()
             return [value for r in self._jacobian_rows for value in J[r][:ny]]
 
+        def kernel_countdown(self):
+            """The countdown to this controller's kernel take-up (`compiled.Countdown`: its
+            calls left), or None if it has taken it up or has none to take."""
+            return self._compile_countdown if self._lean else None
+
         def evaluates_compiled(self) -> bool:
             """True if the lean path runs the compiled kernel (numba) in the common case (from
             the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""
@@ -1139,12 +1173,12 @@ def PflController_(T):
 
         def _CalcWrench(self, context, output):
             x = self._state_port.Eval(context)
-            x_ref = self._reference_port.Eval(context)
+            x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
             output.SetFromVector(self.CalcWrench(x, x_ref, self._base_acceleration(context)))
 
         def _UpdateWrench(self, context, discrete_state):
             x = self._state_port.Eval(context)
-            x_ref = self._reference_port.Eval(context)
+            x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
             # No call at all when the port is not declared (the common case, every sample).
             a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)
             common = self._chain is not None and a_W is None

@@ -289,6 +289,11 @@ class StateEstimator(LeafSystem):
                 self._chain = None
         return self._kernel is not None
 
+    def kernel_countdown(self):
+        """The countdown to this estimator's take-up of its compiled update and chain model
+        (`compiled.Countdown`: its samples left), or None if it has taken them up."""
+        return self._kernel_countdown
+
     def evaluates_compiled(self) -> bool:
         """True if the update's covariance and gain arithmetic runs compiled (numba)."""
         return self._kernel is not None

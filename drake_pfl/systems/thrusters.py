@@ -709,6 +709,11 @@ def ThrustAllocation_(T):
             f_value = self._allocator.solve(u_P_value)
             return f_value + self._allocator.linear_map(f_value) @ (u_P - u_P_value)
 
+        def kernel_countdown(self):
+            """The countdown to this allocation's kernel take-up (`compiled.Countdown`: its
+            calls left), or None if it has taken it up or has none to take."""
+            return self._compile_countdown
+
         def evaluates_compiled(self) -> bool:
             """True if the float path of the thrust command runs the compiled kernel (numba)
             (from the COMPILE_AFTER_CALLS-th call on, or after `use_compiled_kernel`)."""

@@ -215,6 +215,11 @@ class DragForces(LeafSystem):
         plant's own Jacobians."""
         return self._chain is not None
 
+    def kernel_countdown(self):
+        """The countdown to this drag's kernel take-up (`compiled.Countdown`: its calls left,
+        three per RK3 step), or None if it has taken it up or has none to take."""
+        return self._compile_countdown
+
     def evaluates_compiled(self) -> bool:
         """True if the kernel runs compiled (numba): from the COMPILE_AFTER_CALLS-th evaluation
         on, after `use_compiled_kernel`, or from the start once a drag of this process has."""

@@ -841,9 +841,10 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port():
 
 def test_a_stretch_long_enough_takes_the_kernels_up_at_its_start(monkeypatch):
     """`advance` takes up, at the start of the stretch it runs, every kernel whose countdown
-    would run out within it (`take_up_kernels`: one call per controller sample), so that such a
-    stretch runs them from its first sample; a shorter stretch leaves them to their countdowns,
-    and a countdown set longer (to keep a path uncompiled) is left alone."""
+    would run out within it (`take_up_kernels`: one call per controller sample; it names the
+    systems that run compiled, taken up now or before), so that such a stretch runs them from its
+    first sample; a shorter stretch leaves them to their countdowns, and a countdown set longer
+    (to keep a path uncompiled) is left alone."""
     from drake_pfl.scenario import load_scenario
     from drake_pfl.studies.simulate import advance, build_run, take_up_kernels
     from drake_pfl.systems import compiled, pfl_controller, state_estimator
@@ -862,7 +863,7 @@ def test_a_stretch_long_enough_takes_the_kernels_up_at_its_start(monkeypatch):
     assert not any(system.evaluates_compiled() for system in systems(run))
     assert take_up_kernels(run, samples * period) == ["pfl_controller", "state_estimator"]
     assert all(s.evaluates_compiled() and s.kernel_countdown() is None for s in systems(run))
-    assert take_up_kernels(run, 30.0) == []  # nothing left to take up
+    assert take_up_kernels(run, 30.0) == ["pfl_controller", "state_estimator"]  # taken before: still named
 
     run = build_run(scenario)
     advance(run, 10 * period)  # a short stretch: the countdowns count

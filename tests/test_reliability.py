@@ -152,26 +152,65 @@ def test_less_than_a_period_in_the_wall_time_bound_is_a_stall(monkeypatch):
     assert r.sim_time_s < 0.01
 
 
+@pytest.mark.parametrize("watch_test", ["python", "compiled"])
 @pytest.mark.parametrize("speed_rows", ["as_found", "reversed"])
-def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_velocity(speed_rows, monkeypatch):
+def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_velocity(
+    speed_rows, watch_test, monkeypatch
+):
     """The watch reads the plant's own state at every sample: with the bound at half the largest
     joint speed of the free run, the run stops at the first sample past it, with the samples
     before it logged. The same with the speeds' rows not one slice of the state (reversed): the
-    watch's general path, which the common step's branch must agree with."""
+    watch's general path, which the common step's branch must agree with. A run of 0.3 s tests
+    each sample in Python; one of 0.6 s takes its kernels up at the start (`take_up_kernels`),
+    and its watch tests each sample with the compiled test (counted here)."""
     import drake_pfl.studies.simulate as simulate_module
 
     if speed_rows == "reversed":
         view = simulate_module._plant_state_view
         monkeypatch.setattr(simulate_module, "_plant_state_view", lambda run: (view(run)[0], view(run)[1][::-1]))
+    t_final = {"python": 0.3, "compiled": 0.6}[watch_test]
+    kernel, calls = simulate_module.compiled_within(), []
+    if watch_test == "compiled" and kernel is None:
+        pytest.skip("numba not installed (or DRAKE_PFL_NO_NUMBA)")
+    if kernel is not None:
+        monkeypatch.setattr(
+            simulate_module, "compiled_within", lambda: lambda x, rows, v: calls.append(1) or kernel(x, rows, v)
+        )
     s = load_scenario("case_a")
-    free = simulate(scenario=s, t_final=0.3)
+    free = simulate(scenario=s, t_final=t_final)
     speeds = np.abs(free.v).max(axis=1)
     s.divergence_velocity = 0.5 * speeds.max()
     k = int(np.argmax(speeds > s.divergence_velocity))
-    r = simulate(scenario=s, t_final=0.3)
+    calls.clear()
+    r = simulate(scenario=s, t_final=t_final)
     assert r.outcome == "diverged" and "above divergence_velocity" in r.reason
     assert r.sim_time_s == pytest.approx(free.t[k], abs=1e-12) and len(r.t) == k
     np.testing.assert_array_equal(r.q, free.q[:k])
+    assert (len(calls) >= k) if watch_test == "compiled" else not calls
+
+
+def test_the_watchs_compiled_test_decides_as_its_rule():
+    """The compiled test of a sample (`compiled_within`) against the rule with its reasons
+    (`_check_state`): finite states within the bound, at it, past it either way, a NaN or an
+    infinity in a position or a speed, and finite states whose sum overflows."""
+    from drake_pfl.studies.simulate import _check_state, compiled_within
+
+    kernel = compiled_within()
+    if kernel is None:
+        pytest.skip("numba not installed (or DRAKE_PFL_NO_NUMBA)")
+    rng = np.random.default_rng(4)
+    v_max, rows = 3.0, np.arange(5, 10)
+    states = [rng.uniform(-2.9, 2.9, 10) for _ in range(20)]
+    for i in range(10):
+        for value in (v_max, -v_max, np.nextafter(v_max, 10), -np.nextafter(v_max, 10), np.nan, np.inf, -np.inf):
+            x = states[i].copy()
+            x[i] = value
+            states.append(x)
+    states.append(np.concatenate((np.full(5, 1e308), np.zeros(5))))  # finite, the sum is not
+    for x in states:
+        view = x.copy()
+        view.setflags(write=False)  # as the plant's state view is
+        assert kernel(view, rows, v_max) == (_check_state(x, 0.0, v_max, 5) == ""), x
 
 
 def test_the_crane_trolleys_speed_is_no_joint_speed_of_the_divergence_watch():

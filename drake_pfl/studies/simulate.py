@@ -301,6 +301,38 @@ def _check_state(x, t, v_max, n) -> str:
     return ""
 
 
+def _within_kernel(x, rows, v_max):  # pragma: no cover (compiled)
+    """The watch's test of a sample, compiled: the plant's state x finite (its sum: a sum of finite
+    states this large is a divergence too) and every joint speed x[rows] within +-v_max. The same
+    decision as `advance`'s `within` in Python (a finite sum has finite terms), in one call that
+    makes no Python objects."""
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    if not math.isfinite(s):
+        return False
+    for i in rows:
+        if x[i] > v_max or x[i] < -v_max:
+            return False
+    return True
+
+
+_KERNELS: dict = {}
+
+
+def _warm_up_within():
+    x = np.zeros(10)
+    x.setflags(write=False)  # as the plant's state view is
+    return x, np.arange(5, 10), 1.0
+
+
+def compiled_within():
+    """`_within_kernel` compiled by numba (cached on disk), or None (see compiled.py)."""
+    return compiled.compiled(
+        _KERNELS, "within", _within_kernel, _warm_up_within, what="the watch's compiled state test", fallback="Python"
+    )
+
+
 def _plant_state_view(run: Run) -> tuple[np.ndarray, list[int]]:
     """A read-only view of the simulated plant's continuous state (q, v) in the run's context,
     which the integrator updates in place (so reading it costs no port evaluation), and the
@@ -320,17 +352,17 @@ def take_up_kernels(run: Run, t_final: float) -> list[str]:
     one call per controller sample: the exact drag's countdown, three calls per step, runs out
     sooner), so that such a stretch runs them from its first sample instead of after
     COMPILE_AFTER_CALLS samples on the Python paths. A shorter stretch leaves them to their
-    countdowns (a short run never imports numba). The names of the systems that took them up."""
+    countdowns (a short run never imports numba). The names of the run's systems that run their
+    compiled kernels, taken up now or before."""
     samples = (t_final - run.context.get_time()) * run.scenario.controller.rate_hz
-    if samples < 1:
-        return []
-    return compiled.use_compiled_kernels(run.root, math.floor(samples + 1e-6))
+    return compiled.use_compiled_kernels(run.root, math.floor(max(samples, 0.0) + 1e-6))
 
 
 def advance(run: Run, t_final: float) -> Outcome:
     """Advances `run` to t_final, watching it: the state at every controller sample and at the
     end, and the integrator's progress at every step. A long stretch takes the kernels up at its
-    start (`take_up_kernels`)."""
+    start (`take_up_kernels`); while the run's systems run compiled kernels (numba loaded
+    anyway), the watch tests each sample with its compiled test too (`compiled_within`)."""
     scenario, simulator, context = run.scenario, run.simulator, run.context
     state_port = run.station.GetOutputPort("state")
     station_context = run.station.GetMyContextFromRoot(context)
@@ -347,6 +379,7 @@ def advance(run: Run, t_final: float) -> Outcome:
         return EventStatus.ReachedTermination(run.root, reason)
 
     x_view, speed_rows = _plant_state_view(run)
+    rows = np.array(speed_rows, dtype=np.int64)
     lo, hi = speed_rows[0], speed_rows[-1] + 1
     contiguous = speed_rows == list(range(lo, hi))  # the speeds as one slice of the state (the common case)
     perf_counter, isfinite, sample_step = time.perf_counter, math.isfinite, 0.999 * period
@@ -376,7 +409,7 @@ def advance(run: Run, t_final: float) -> Outcome:
             short_steps = 0
             next_sample = t + sample_step
             sample_wall = perf_counter()
-            if within(x_view.tolist()):
+            if within_kernel(x_view, rows, v_max) if within_kernel is not None else within(x_view.tolist()):
                 return succeeded
             return stop("diverged", diverged(t))
         if step < STALL_STEP_S and t > 0:
@@ -414,7 +447,9 @@ def advance(run: Run, t_final: float) -> Outcome:
         meshcat.DeleteRecording()  # a recording of this run only
         meshcat.StartRecording(frames_per_second=64.0)
     wall_start = time.perf_counter()
-    take_up_kernels(run, t_final)
+    # A long stretch runs the kernels from its first sample, and the watch's test then compiled
+    # too (numba is loaded anyway; the monitor reads within_kernel when it runs).
+    within_kernel = compiled_within() if take_up_kernels(run, t_final) else None
     try:
         simulator.Initialize()
         if watch["outcome"] == "completed":

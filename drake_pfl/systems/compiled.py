@@ -29,20 +29,24 @@ COMPILE_AFTER_CALLS = 500  # 0.5 s of a 1 kHz loop; about 0.17 s of the exact dr
 def use_compiled_kernels(diagram, within: int) -> list[str]:
     """Takes up now the compiled kernel of every system of `diagram` (and of its sub-diagrams)
     whose countdown (its `kernel_countdown()`: the controller with its allocation, the
-    estimator, the wind's drag, a separate allocation) would run out within `within` calls;
-    the names of those that now run compiled. A countdown set longer (say, to keep a path
-    uncompiled) is left alone."""
+    estimator, the wind's drag, a separate allocation) would run out within `within` calls; a
+    countdown set longer (say, to keep a path uncompiled) is left alone. The names of the
+    systems that run their compiled kernels (`evaluates_compiled()`), taken up now or before."""
     from pydrake.systems.framework import Diagram
 
-    taken = []
+    running = []
     for system in diagram.GetSystems():
         if isinstance(system, Diagram):
-            taken += use_compiled_kernels(system, within)
+            running += use_compiled_kernels(system, within)
             continue
-        countdown = system.kernel_countdown() if hasattr(system, "kernel_countdown") else None
-        if countdown is not None and countdown.left <= within and system.use_compiled_kernel():
-            taken.append(system.get_name())
-    return taken
+        if not hasattr(system, "kernel_countdown"):
+            continue
+        countdown = system.kernel_countdown()
+        if countdown is not None and countdown.left <= within:
+            system.use_compiled_kernel()
+        if system.evaluates_compiled():
+            running.append(system.get_name())
+    return running
 
 
 class Countdown:

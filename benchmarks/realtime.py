@@ -24,8 +24,10 @@ times depend on both, ratios much less.
                  four thrusters (diagrams/case_a_thrusters.yaml, the same 30 s), which the
                  thrusters issue asks to stay within the same target
   own hold       plant + actuation + PflController(period=...) with no separate hold,
-                 state, wrench and reference logged at the period (as the builder does),
-                 without and with a per-step Python monitor like simulate()'s
+                 holding the constant set point, state and wrench logged at the period
+                 through one Multiplexer (as the builder does; before this round the
+                 reference was a port and logged too), without and with a per-step Python
+                 monitor like simulate()'s
   per call       PflController.CalcWrench on the float path: the compiled kernel (numba) and
                  the Python lean path it falls back to (its reference)
   numba          simulate() with the compiled kernels against the same run with
@@ -71,9 +73,9 @@ from machine_info import load_average, machine
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, ZeroOrderHold
 
-from drake_pfl.builder import AddActuation, AddPlant
+from drake_pfl.builder import AddActuation, AddPlant, HeldReference
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
 from drake_pfl.studies.simulate import MAX_STEP_HAIR, advance, build_run, simulate, take_up_kernels
@@ -152,14 +154,16 @@ def build(scenario, kind: str):
         wrench = trivial.get_wrench_output_port()
     elif kind == "own_hold":
         controller = builder.AddNamedSystem(
-            "pfl_controller", PflController(scenario.model, scenario.controller, period=period)
+            "pfl_controller",
+            PflController(scenario.model, scenario.controller, period=period, reference=HeldReference(scenario)),
         )
-        reference = builder.AddNamedSystem("reference", ConstantVectorSource(scenario.x_ref()))
-        builder.Connect(reference.get_output_port(), controller.get_reference_input_port())
         builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
         wrench = controller.get_wrench_output_port()
-        for port in (plant.get_state_output_port(), wrench, reference.get_output_port()):
-            LogVectorOutput(port, builder, publish_period=period)
+        state = plant.get_state_output_port()
+        logged = builder.AddSystem(Multiplexer([state.size(), wrench.size()]))
+        builder.Connect(state, logged.get_input_port(0))
+        builder.Connect(wrench, logged.get_input_port(1))
+        LogVectorOutput(logged.get_output_port(), builder, publish_period=period)
     else:
         raise ValueError(kind)
     builder.Connect(wrench, actuation.GetInputPort("wrench"))
@@ -237,8 +241,8 @@ def interleaved(configurations: dict, duration: float, period: float, *, chunk: 
     meet their own. `chunk` must be a whole number of controller periods (`period`), so that
     every turn ends at a sample (elsewhere the loops would take a sliver step there that a whole
     run does not); the last turn ends at `duration`, rounded to a sample. Each sweep builds every
-    configuration afresh (simulate()'s loops with their first COMPILE_AFTER_CALLS samples on the
-    Python path, as shipped). Returns, per sweep, {name: its total CPU time / the baseline's};
+    configuration afresh (simulate()'s loops taking their kernels up at the start, as a run of
+    the whole duration does: `simulate_stepper`). Returns, per sweep, {name: its total CPU time / the baseline's};
     the chunk-by-chunk ratios of all sweeps ({name: [...]}, the spread that the totals average
     out); and the baseline's total CPU time [s] per sweep."""
     per_chunk_samples = round(chunk / period)
@@ -431,8 +435,9 @@ def model_cost_us(scenario, calls=2000) -> tuple[float, float, float, float, flo
 
 def run_estimated(scenario, *, numpy_ekf=False) -> np.ndarray:
     """(wall, CPU) [s] of `simulate()` on estimated state; `numpy_ekf`: the EKF's update kept
-    on its numpy path and f, h on the model diagram throughout (else the compiled update and
-    chain model from COMPILE_AFTER_SAMPLES on, as shipped)."""
+    on its numpy path and f, h on the model diagram throughout (its countdown set beyond the run,
+    which `take_up_kernels` leaves alone; else the compiled update and chain model from the first
+    sample, as a 30 s run takes them up)."""
     from drake_pfl.systems import state_estimator
 
     after = state_estimator.COMPILE_AFTER_SAMPLES
@@ -494,6 +499,7 @@ def estimated_floor_us(scenario, duration: float, repeats: int) -> dict[str, flo
         AddPlant,
         AddPlatformActuation,
         AddReference,
+        HeldReference,
         SumSpatialForces,
     )
     from drake_pfl.systems.state_estimator import COMPILE_AFTER_SAMPLES
@@ -506,8 +512,9 @@ def estimated_floor_us(scenario, duration: float, repeats: int) -> dict[str, flo
         plant = AddPlant(builder, scenario).plant
         actuation = AddPlatformActuation(builder, plant, scenario.mechanism)
         SumSpatialForces(builder, plant, [actuation.spatial_forces])
-        controller = AddPflController(builder, scenario, hold=True)
-        builder.Connect(AddReference(builder, scenario), controller.reference)
+        controller = AddPflController(builder, scenario, hold=True, reference=HeldReference(scenario))
+        if controller.reference is not None:
+            builder.Connect(AddReference(builder, scenario), controller.reference)
         builder.Connect(controller.wrench, actuation.wrench)
         state = plant.get_state_output_port()
         if kind != "true state":

@@ -13,6 +13,10 @@ its ports. The sampled closed loop:
     wind ─► aerodynamic_drag (on the plant's state) ─► plant's applied generalized forces
     plant ─► imus ─► state_estimator (feedback: estimated | observed)
 
+A constant set point (`HeldReference`) is held by the controller itself, and the `reference`
+source then feeds the exported output only; a moving one (a sinusoid, a crane's plumb set point,
+play's slider offset) is the controller's `reference` input.
+
 With the thrusters (actuation: thrusters) the sampled controller's update also allocates u to
 the thrusters (the flight controller's mixer) and holds their commands:
     pfl_controller ─► thrust_command ─► motor_lag ─► thrust_limits ─► propellers ─► plant
@@ -332,20 +336,31 @@ def SumSpatialForces(builder: DiagramBuilder, plant: MultibodyPlant, forces: lis
     builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
 
+def HeldReference(scenario: Scenario, *, interactive: bool = False) -> np.ndarray | None:
+    """The set point a controller holds itself (`AddPflController(reference=...)`): the
+    scenario's constant x_ref() when its reference is constant (`Scenario.reference_is_constant`,
+    the rule `AddReference` follows too) and no slider offset moves it (`interactive`); else None
+    (the controller reads its `reference` input)."""
+    return scenario.x_ref() if scenario.reference_is_constant and not interactive else None
+
+
 def AddReference(builder: DiagramBuilder, scenario: Scenario, crane: CranePorts | None = None) -> OutputPort:
     """A constant set point, or the sinusoidal reference as a TrajectorySource of the
     position's cubic Hermite interpolation and its derivative (q_ref, v_ref); with a crane whose
     acceleration the controller knows (crane.feed_forward and crane.hold_plumb), the set point
-    that holds the load plumb under the commanded acceleration (`plumb_reference`)."""
-    if crane is not None and scenario.crane.holds_plumb(scenario.actuation):
+    that holds the load plumb under the commanded acceleration (`plumb_reference`). Constant
+    exactly when `Scenario.reference_is_constant`, the rule `HeldReference` follows."""
+    if scenario.reference_is_constant:
+        source = ConstantVectorSource(scenario.x_ref())
+    elif scenario.crane is not None and scenario.crane.holds_plumb(scenario.actuation):
+        if crane is None:
+            raise ValueError("AddReference: the crane's plumb set point needs its ports (AddCrane)")
         model = make_plant(scenario.mechanism)  # the controller's nominal model
         blend = scenario.crane.plumb_blend_time
         trajectory = plumb_reference(
             crane.command, model, model.CreateDefaultContext(), scenario.x_ref(), blend_time=blend
         )
         source = TrajectorySource(trajectory, output_derivative_order=1)
-    elif scenario.reference_trajectory is None:
-        source = ConstantVectorSource(scenario.x_ref())
     else:
         n = scenario.num_joints
         f = scenario.reference_trajectory.frequency_hz
@@ -584,7 +599,7 @@ def AddSuspendedPlatform(
     modes = CONTROLLER_MODES if interactive else (scenario.controller.mode,)
     # A constant set point is held by the controllers themselves (no port evaluation per sample);
     # the station's `reference` output is the same constant. The sliders' offset moves it.
-    held_reference = scenario.x_ref() if scenario.reference_is_constant and not interactive else None
+    held_reference = HeldReference(scenario, interactive=interactive)
     # The sampled loop's hold: the controller's own (no extra system or event).
     controllers = [
         AddPflController(

@@ -382,27 +382,42 @@ def test_unsupported_plants_have_no_chain_model():
 
 
 def test_estimator_takes_the_chain_model_up_and_the_loop_is_unchanged(monkeypatch):
-    """30 s of case_a_estimated would be the full check; 4 s take the kernels up at the first
-    sample (a stretch that long does, `take_up_kernels`). To rounding: the chain model differs
-    from the model diagram in the last bits, which the filter's first samples (its initial
-    covariance large) grow to about 1e-11."""
+    """30 s of case_a_estimated would be the full check; 4 s cover both take-ups: at the first
+    sample (a stretch that long, `take_up_kernels`) and mid-run after COMPILE_AFTER_SAMPLES
+    samples (the countdown in the estimator's update, as in a run driven by its Simulator alone:
+    here `take_up_kernels` made a no-op). Each against the same run on the model diagram, to
+    rounding: the chain model differs from the model diagram in the last bits, which the
+    filter's first samples (its initial covariance large) grow to about 1e-11 when both run
+    compiled from the start; by 0.1 s the estimates agree to 1e-12 again."""
     import drake_pfl.builder as builder
+    import drake_pfl.studies.simulate as simulate_module
     from drake_pfl.systems.chain_model import compiled_model_kernel
 
     if compiled_model_kernel() is None:
         pytest.skip("numba is not available")
     scenario = load_scenario(DIAGRAMS / "case_a_estimated.yaml")
-    run = build_run(scenario)
-    estimator = run.station.GetSubsystemByName(ESTIMATOR)
-    with_chain = collect(run, advance(run, 4.0))
-    assert estimator.model_evaluates_compiled()
-    monkeypatch.setattr(builder, "MakeEstimatorChainModel", lambda model, scenario: None)
-    run = build_run(scenario)
-    without = collect(run, advance(run, 4.0))
-    assert not run.station.GetSubsystemByName(ESTIMATOR).model_evaluates_compiled()
-    assert with_chain.completed and without.completed
-    np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(with_chain.estimation.x_hat, without.estimation.x_hat, rtol=0, atol=1e-10)
+
+    def run_of(chain_model: bool, countdown: bool):
+        with monkeypatch.context() as m:
+            if not chain_model:
+                m.setattr(builder, "MakeEstimatorChainModel", lambda model, scenario: None)
+            if countdown:
+                m.setattr(simulate_module, "take_up_kernels", lambda run, t_final: [])
+            run = build_run(scenario)
+            estimator = run.station.GetSubsystemByName(ESTIMATOR)
+            result = collect(run, advance(run, 4.0))
+        assert estimator.model_evaluates_compiled() == chain_model and estimator.kernel_countdown() is None
+        return result
+
+    for countdown in (False, True):
+        with_chain, without = run_of(True, countdown), run_of(False, countdown)
+        assert with_chain.completed and without.completed
+        early = with_chain.t < 0.1
+        np.testing.assert_allclose(with_chain.q, without.q, rtol=0, atol=1e-12)
+        e_with, e_without = with_chain.estimation.x_hat, without.estimation.x_hat
+        # (after the countdown both ran their first 500 samples on numpy and the diagram alike)
+        np.testing.assert_allclose(e_with[early], e_without[early], rtol=0, atol=1e-12 if countdown else 1e-10)
+        np.testing.assert_allclose(e_with[~early], e_without[~early], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("corrupt", [1.01, math.nan])

@@ -790,6 +790,7 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port():
 
     from drake_pfl.builder import AddSuspendedPlatform
     from drake_pfl.scenario import load_scenario
+    from drake_pfl.systems import pfl_controller
     from drake_pfl.systems.thrusters import four_thrusters
 
     params = PflControllerParams(mode="pfl_c")
@@ -819,6 +820,9 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port():
     for compiled_path in (False, True):
         if compiled_path:
             held.use_compiled_kernel(), fed.use_compiled_kernel()
+            if pfl_controller.compiled_kernel_3_2() is None:
+                break  # no numba: the Python path above is the one there is
+            assert held.evaluates_compiled() and fed.evaluates_compiled()
         for x in states:
             for a, b in zip(updates(held, x), updates(fed, x)):
                 np.testing.assert_array_equal(a, b)
@@ -869,8 +873,13 @@ def test_a_stretch_long_enough_takes_the_kernels_up_at_its_start(monkeypatch):
     advance(run, 10 * period)  # a short stretch: the countdowns count
     controller, estimator = systems(run)
     assert not controller.evaluates_compiled() and 0 < controller.kernel_countdown().left < samples
+    taken_at = []  # the time of each take-up: at the long stretch's start, not when the countdown runs out
+    for system in (controller, estimator):
+        take_up = system.use_compiled_kernel
+        system.use_compiled_kernel = lambda take_up=take_up: taken_at.append(run.context.get_time()) or take_up()
     assert advance(run, 10 * period + samples * period).outcome == "completed"
     assert controller.evaluates_compiled() and estimator.evaluates_compiled()
+    assert taken_at == [pytest.approx(10 * period, abs=1e-12)] * 2
 
     monkeypatch.setattr(state_estimator, "COMPILE_AFTER_SAMPLES", 10**9)
     run = build_run(scenario)

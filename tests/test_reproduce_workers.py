@@ -131,20 +131,22 @@ def test_workers_write_what_one_process_writes(tmp_path):
 
 
 def test_every_compiled_kernel_is_in_one_workers_share():
-    """Each `compiled_*` getter of drake_pfl/systems is in exactly one chain of KERNEL_CHAINS
-    (a new kernel left out would be compiled by every worker again), and each share of 1 to 4
-    workers covers every chain once; on two workers the longest chain and the sample kernel."""
+    """Each `compiled_*` getter of drake_pfl (its systems and its studies: the watch's test) is
+    in exactly one chain of KERNEL_CHAINS (a new kernel left out would be compiled by every worker
+    again), and each share of 1 to 4 workers covers every chain once; on two workers the longest
+    chain and the sample kernel."""
     import ast
     from pathlib import Path
 
-    import drake_pfl.systems
+    import drake_pfl
     from drake_pfl.studies.workers import KERNEL_CHAIN_SECONDS, KERNEL_CHAINS, kernel_shares
 
     getters = set()
-    for path in Path(drake_pfl.systems.__file__).parent.glob("*.py"):
+    for path in Path(drake_pfl.__file__).parent.rglob("*.py"):
         for node in ast.parse(path.read_text()).body:
             if isinstance(node, ast.FunctionDef) and node.name.startswith("compiled_"):
-                getters.add((path.stem, node.name))
+                module = path.relative_to(Path(drake_pfl.__file__).parent).with_suffix("")
+                getters.add((".".join(module.parts), node.name))
     listed = [getter for chain in KERNEL_CHAINS for getter in chain]
     assert sorted(listed) == sorted(getters)
     assert len(KERNEL_CHAIN_SECONDS) == len(KERNEL_CHAINS)
@@ -161,11 +163,11 @@ def test_a_workers_share_compiles_its_chains_in_order(monkeypatch):
     kernels it links on its own worker, and the Jacobian basis (which links four of the chain
     model's kernels) comes last on the other one; the controller's mass_bias right after what it
     links."""
-    from drake_pfl.studies import workers
+    from drake_pfl.studies import simulate, workers
     from drake_pfl.systems import chain_model, pfl_controller, state_estimator, thrusters
 
     calls = []
-    for module in (chain_model, pfl_controller, state_estimator, thrusters):
+    for module in (chain_model, pfl_controller, state_estimator, thrusters, simulate):
         for name in dir(module):
             if name.startswith("compiled_"):
                 monkeypatch.setattr(module, name, lambda n=name: calls.append(n))

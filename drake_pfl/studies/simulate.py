@@ -367,7 +367,7 @@ def advance(run: Run, t_final: float) -> Outcome:
     state_port = run.station.GetOutputPort("state")
     station_context = run.station.GetMyContextFromRoot(context)
     estimate_port = run.station.GetOutputPort("estimate") if "estimate" in run.logged else None
-    n, v_max = scenario.num_joints, scenario.divergence_velocity
+    n, v_max = scenario.num_joints, float(scenario.divergence_velocity)  # a float: the compiled test's type
     period = 1.0 / scenario.controller.rate_hz
     watch = {"outcome": "completed", "reason": ""}
     # The watch's running figures live in closure cells: the monitor runs at every step.
@@ -411,7 +411,8 @@ def advance(run: Run, t_final: float) -> Outcome:
             sample_wall = perf_counter()
             if within_kernel(x_view, rows, v_max) if within_kernel is not None else within(x_view.tolist()):
                 return succeeded
-            return stop("diverged", diverged(t))
+            reason = diverged(t)  # the Python test decides (the compiled one agrees with it: tested)
+            return stop("diverged", reason) if reason else succeeded
         if step < STALL_STEP_S and t > 0:
             short_steps += 1
             if short_steps >= STALL_STEPS:

@@ -11,29 +11,31 @@ import sys
 import threading
 import time
 
-# The numba kernels, as chains that compile in order (a kernel after those it links), with their
-# compile times from scratch on the 2-core machine of docs/performance.md [s]. A worker that
-# compiles a chain writes it to numba's on-disk cache; the others load it from there (about 0.1 s
-# a kernel) instead of compiling it too. The chain model's kernels come first with the controller's
-# (mass_bias: every task's controller takes it up after COMPILE_AFTER_CALLS samples) and the estimator's model;
+# The numba kernels (their getters, by module under drake_pfl), as chains that compile in order (a
+# kernel after those it links), with their compile times from scratch on the 2-core machine of
+# docs/performance.md [s]. A worker that compiles a chain writes it to numba's on-disk cache; the
+# others load it from there (about 0.1 s a kernel) instead of compiling it too. The chain model's
+# kernels come first with the controller's (mass_bias: every task's 30 s run takes its kernels up
+# at its first sample) and the estimator's model;
 # its Jacobian basis, which links four of them, is a chain of its own that `kernel_shares` puts
 # last in its worker's share, so that on two workers the other worker compiles it once those four
 # are in the cache.
 KERNEL_CHAINS = (
-    (("chain_model", "compiled_actuation"), ("chain_model", "compiled_chain_terms"),
-     ("chain_model", "compiled_cholesky"), ("chain_model", "compiled_solve"),
-     ("chain_model", "compiled_mass_bias_kernel"), ("chain_model", "compiled_model_kernel"),
-     ("chain_model", "compiled_predict_kernel")),
-    (("state_estimator", "compiled_ekf_kernel"),),
-    (("chain_model", "compiled_drag_kernel"),),
-    (("pfl_controller", "compiled_kernel_3_2"),),
-    (("thrusters", "compiled_closed_form"),),
-    (("chain_model", "compiled_basis_kernel"),),
+    (("systems.chain_model", "compiled_actuation"), ("systems.chain_model", "compiled_chain_terms"),
+     ("systems.chain_model", "compiled_cholesky"), ("systems.chain_model", "compiled_solve"),
+     ("systems.chain_model", "compiled_mass_bias_kernel"), ("systems.chain_model", "compiled_model_kernel"),
+     ("systems.chain_model", "compiled_predict_kernel")),
+    (("systems.state_estimator", "compiled_ekf_kernel"),),
+    (("systems.chain_model", "compiled_drag_kernel"),),
+    (("systems.pfl_controller", "compiled_kernel_3_2"),),
+    (("systems.thrusters", "compiled_closed_form"),),
+    (("studies.simulate", "compiled_within"),),  # the watch's test of a sample
+    (("systems.chain_model", "compiled_basis_kernel"),),
     # links mass_bias (above, on its worker) and kernel_3_2 and closed_form (compiled again here if
     # the other worker has not cached them yet: a duplicate on a fresh install, never a wrong kernel)
-    (("pfl_controller", "compiled_sample_kernel"),),
+    (("systems.pfl_controller", "compiled_sample_kernel"),),
 )  # fmt: skip
-KERNEL_CHAIN_SECONDS = (9.4, 2.8, 2.1, 2.1, 0.9, 1.7, 0.8)
+KERNEL_CHAIN_SECONDS = (9.4, 2.8, 2.1, 2.1, 0.9, 0.3, 1.7, 0.8)
 
 
 def kernel_shares(count: int) -> list[list[int]]:
@@ -57,7 +59,7 @@ def compile_share(worker: int, count: int) -> None:
 
     for chain in kernel_shares(count)[worker % count]:
         for module, getter in KERNEL_CHAINS[chain]:
-            getattr(importlib.import_module(f"drake_pfl.systems.{module}"), getter)()
+            getattr(importlib.import_module(f"drake_pfl.{module}"), getter)()
 
 
 class WorkerDied(RuntimeError):

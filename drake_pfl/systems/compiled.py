@@ -15,8 +15,10 @@ long enough for a countdown to run out within it would take that kernel up anywa
 at its start (`use_compiled_kernels`, which `drake_pfl.studies.simulate.advance` calls for the
 stretch it runs) rather than after COMPILE_AFTER_CALLS calls on the Python path. The
 compiled and the Python paths agree to rounding, not to the bit (the chain model's M and h
-against Drake's), so where a run takes its kernels up moves its numbers by rounding only
-(by 2.3e-13 of their size or less over 3.5 s of ten shipped scenarios, docs/performance.md).
+against Drake's), so where a run takes its kernels up moves its numbers by rounding only. Over
+3.5 s of ten shipped scenarios, taken up at the first sample against after 500: 1e-14 of their
+size or less on the true state; up to 1e-11 (`case_a_estimated`) and 6e-10 (`uncertain`) on
+estimated state, whose filter grows the rounding in its first samples (docs/performance.md).
 """
 
 import os

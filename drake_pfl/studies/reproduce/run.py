@@ -417,7 +417,7 @@ def _run_on_workers(tasks, jobs: int, progress, store) -> None:
     line). A worker's error is raised here once every other finished task is stored (the
     workers still running are stopped); so is a worker process that dies (WorkerDied: no pool
     would ever finish its task) and a Ctrl-C. Each worker first compiles its share of the numba
-    kernels (`compile_share`): every task's runs take them up after COMPILE_AFTER_CALLS samples."""
+    kernels (`compile_share`): every task's 30 s runs take them up at their first sample."""
     order = sorted(tasks, key=lambda task: -_TYPICAL_SECONDS.get(task[0], 20))
     context = multiprocessing.get_context("spawn")
     # One BLAS thread per worker (the workers are the parallelism), unless the user set them.

@@ -352,8 +352,8 @@ def take_up_kernels(run: Run, t_final: float) -> list[str]:
     one call per controller sample: the exact drag's countdown, three calls per step, runs out
     sooner), so that such a stretch runs them from its first sample instead of after
     COMPILE_AFTER_CALLS samples on the Python paths. A shorter stretch leaves them to their
-    countdowns (a short run never imports numba). The names of the run's systems that run their
-    compiled kernels, taken up now or before."""
+    countdowns (a run shorter than its countdowns never imports numba). The names of the run's
+    systems that run their compiled kernels, taken up now or before."""
     samples = (t_final - run.context.get_time()) * run.scenario.controller.rate_hz
     return compiled.use_compiled_kernels(run.root, math.floor(max(samples, 0.0) + 1e-6))
 

@@ -73,12 +73,12 @@ from machine_info import load_average, machine
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from drake_pfl.builder import AddActuation, AddPlant, HeldReference
 from drake_pfl.model import add_mechanism
 from drake_pfl.scenario import load_scenario
-from drake_pfl.studies.simulate import MAX_STEP_HAIR, advance, build_run, simulate, take_up_kernels
+from drake_pfl.studies.simulate import MAX_STEP_HAIR, add_loggers, advance, build_run, simulate, take_up_kernels
 from drake_pfl.systems.pfl_controller import PflController
 from drake_pfl.systems.platform_actuation import MakePlatformActuation
 
@@ -159,11 +159,8 @@ def build(scenario, kind: str):
         )
         builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
         wrench = controller.get_wrench_output_port()
-        state = plant.get_state_output_port()
-        logged = builder.AddSystem(Multiplexer([state.size(), wrench.size()]))
-        builder.Connect(state, logged.get_input_port(0))
-        builder.Connect(wrench, logged.get_input_port(1))
-        LogVectorOutput(logged.get_output_port(), builder, publish_period=period)
+        outputs = {"state": plant.get_state_output_port(), "wrench": wrench}
+        add_loggers(builder, outputs, dict.fromkeys(outputs, period))  # one logger, as build_run's
     else:
         raise ValueError(kind)
     builder.Connect(wrench, actuation.GetInputPort("wrench"))

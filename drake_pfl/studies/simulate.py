@@ -216,7 +216,7 @@ class Run:
     meshcat: object | None
 
 
-def _add_loggers(builder, outputs: dict, logged: dict) -> dict:
+def add_loggers(builder, outputs: dict, logged: dict) -> dict:
     """Logs the station's output ports `outputs` ({name: port}) named in `logged` ({name: publish
     period}): one logger per period, of the outputs of that period side by side (a Multiplexer),
     since each logger is a publish event the simulator visits at every step; {name: Logged}."""
@@ -262,7 +262,7 @@ def build_run(scenario: Scenario, meshcat=None) -> Run:
         logged.update(estimate=period, estimator_covariance=covariance_log_period(scenario.controller.rate_hz))
     if scenario.actuation == "thrusters":
         logged.update(thrust=period, thrust_command=period)  # u_realized: computed from these after the run
-    logged = _add_loggers(builder, ports.outputs, logged)
+    logged = add_loggers(builder, ports.outputs, logged)
     root = station = builder.Build()
     root.set_name(f"{scenario.model}_run")
     simulator = Simulator(root)

@@ -600,7 +600,7 @@ def PflController_(T):
                     )
                 self._reference_port = None
                 # As the port would give it: float64 (the kernels' type), or AutoDiffXd constants.
-                self._x_ref = x_ref.copy() if T is float else np.array([AutoDiffXd(v) for v in x_ref], dtype=object)
+                self._x_ref = x_ref if T is float else np.array([AutoDiffXd(v) for v in x_ref], dtype=object)
             # Only when asked for (as Drake's InverseDynamicsController declares its reference
             # acceleration): the acceleration of the suspension point in the world (a crane's
             # trolley), fed forward as the uniform inertial field it makes (docs/crane.md);

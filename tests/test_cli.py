@@ -162,3 +162,16 @@ def test_simulate_meshcat_keeps_serving_until_ctrl_c(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_diagram_says_why_there_is_no_svg(diagrams_dir, tmp_path, capsys, monkeypatch):
+    """Without Graphviz's `dot` the command writes the .dot source and says on stderr why no SVG
+    is beside it."""
+    import shutil
+
+    out = tmp_path / "d" / "case_a.dot"
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert main(["diagram", str(diagrams_dir / "case_a.yaml"), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert out.exists() and not out.with_suffix(".svg").exists()
+    assert "no SVG: Graphviz's `dot` is not installed" in captured.err

@@ -170,8 +170,11 @@ def cmd_diagram(args) -> int:
     name = resolve_scenario_path(args.scenario).stem
     out = Path(args.out) if args.out else RUNS_DIR / "diagrams" / f"{name}_diagram.dot"
     prepare_output_dir(out.parent, what="--out", replace=False)
-    for path in draw_diagram(load_scenario(args.scenario), out):
+    written = draw_diagram(load_scenario(args.scenario), out)
+    for path in written:
         print(f"wrote {path}")
+    if len(written) == 1:  # say why there is no drawing beside the source
+        print("no SVG: Graphviz's `dot` is not installed (apt-get install graphviz)", file=sys.stderr)
     return 0
 
 

@@ -524,7 +524,7 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
     assert allocation is None or allocation.compiled_kernel_arguments() is None  # not taken up yet
     assert controller.use_compiled_kernel() and controller._sample is not None
     assert allocation is None or (allocation.compiled_kernel_arguments() is not None) == (thrusters == "four")
-    assert controller._sample[5] == (thrusters == "four")  # the thrusts in the call
+    assert (controller._sample[5] is not None) == (thrusters == "four")  # the thrusts in the call
     signatures = len(kernel.signatures)
     calls = []
     kept = controller._sample

@@ -413,11 +413,14 @@ def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
 
 
 def _warm_up_sample():
-    """Arguments of the sample kernel's types, at a state that is not finite (the call returns at once)."""
+    """Arguments of the sample kernel's types, at a state that is not finite (the call returns at
+    once); the state read-only, as the update passes it (a view of its input's value)."""
     _, chain, g_W, _, _ = warm_up_mass_bias()
     _, _, _, _, _, jacobian, gains, wrap, _, _, u = _warm_up_3_2()
     floats, ints = _pack_sample_arguments(chain, g_W, True, (0, jacobian, gains, wrap, True, 1.0))
-    return np.full(10, math.nan), np.zeros(10), floats, ints, np.zeros((5, 5)), np.zeros(5), u, np.empty(4)
+    x = np.full(10, math.nan)
+    x.setflags(write=False)
+    return x, np.zeros(10), floats, ints, np.zeros((5, 5)), np.zeros(5), u, np.empty(4)
 
 
 def compiled_sample_kernel():
@@ -586,6 +589,7 @@ def PflController_(T):
                 and _passive_columns_vanish(self._plant, self._wrench_jacobian, ny)
             )
             self._chain = None  # the compiled chain model's M and h (the lean path takes it up)
+            self._sample = None  # the compiled sample kernel and its arguments (the lean path takes it up)
             if self._lean:
                 self._setup_lean_path(gains)
             self._state_port = self.DeclareVectorInputPort("state", 2 * n)
@@ -877,7 +881,9 @@ def PflController_(T):
                 if ok and allocates:
                     allocation.CalcThrustCommandFloats(u_parts, x, out=f_parts)
                 u, f = np.full(3, math.nan), np.full(f_parts.size, math.nan)
-                same = kernel(x, x_ref, floats, ints, M, h, u, f if allocates else no_thrusts) == ok and (
+                x_view = x.copy()
+                x_view.setflags(write=False)  # as the update passes it: a read-only view of the input
+                same = kernel(x_view, x_ref, floats, ints, M, h, u, f if allocates else no_thrusts) == ok and (
                     not ok or (u.tobytes() == u_parts.tobytes() and f.tobytes() == f_parts.tobytes())
                 )
                 if not same:
@@ -890,7 +896,9 @@ def PflController_(T):
                     return
                 acted += ok
             if acted:
-                self._sample = (kernel, floats, ints, M, h, allocates, no_thrusts)
+                assert self._period is None or self._wrench_index == 0  # the update writes the wrench as group 0
+                thrusts = self._thrust_command_index if allocates else None
+                self._sample = (kernel, floats, ints, M, h, thrusts, no_thrusts)
 
         def _kernel_arguments(self, x, x_ref):
             """The law kernel's arguments but u at (x, x_ref) on the chain model (new M, h arrays)."""
@@ -1177,34 +1185,47 @@ def PflController_(T):
             output.SetFromVector(self.CalcWrench(x, x_ref, self._base_acceleration(context)))
 
         def _UpdateWrench(self, context, discrete_state):
+            sample = self._sample
+            port = self._base_acceleration_port
+            if sample is not None and (port is None or self._base_acceleration(context) is None):
+                # The common case (every sample once the kernels are taken up), in the fewest
+                # calls: the state input's value as a read-only view (no copy; the kernel only
+                # reads it), the kernel writing into the new state's own vectors (group 0 is
+                # the wrench, `thrusts` the thrust commands' group or None).
+                kernel, floats, ints, M, h, thrusts, no_thrusts = sample
+                x = self._state_port.EvalBasicVector(context).get_value()
+                x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
+                u = discrete_state.get_mutable_value()
+                if thrusts is not None:
+                    if kernel(x, x_ref, floats, ints, M, h, u, discrete_state.get_mutable_value(thrusts)):
+                        return
+                elif kernel(x, x_ref, floats, ints, M, h, u, no_thrusts):
+                    if self._allocation is not None:  # thrusts the kernel does not make (a QP)
+                        self._allocation.CalcThrustCommandFloats(
+                            u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
+                        )
+                    return
+                # Refused or not finite: the steps below decide (on a copy of the state, the
+                # type the other kernels take).
             x = self._state_port.Eval(context)
             x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
-            # No call at all when the port is not declared (the common case, every sample).
+            # No call at all when the port is not declared.
             a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)
-            common = self._chain is not None and a_W is None
-            if common:  # compiled, in the fewest calls
+            if self._chain is not None and a_W is None:  # compiled (the kernel refused, or is not taken up)
                 # The kernels write into the new state's own vectors (float arrays in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)
-                sample, acted = self._sample, False
-                if sample is not None:  # one call (`_sample_kernel`); False: the steps below decide
-                    kernel, floats, ints, M, h, allocates, no_thrusts = sample
-                    f = discrete_state.get_mutable_value(self._thrust_command_index) if allocates else no_thrusts
-                    acted = kernel(x, x_ref, floats, ints, M, h, u, f)
-                    if acted and allocates:  # the thrusts too
-                        return
-                if not acted:
-                    w = self._calc_wrench_compiled(x, x_ref, out=u)
-                    if w is not u:  # the Python path's wrench
-                        u[:] = w
-            else:
-                u = self.CalcWrench(x, x_ref, a_W)
-                discrete_state.set_value(self._wrench_index, u)
-            if self._allocation is not None:
-                if common:  # x and u are float64 arrays: the unchecked float path, into the state's vector
+                w = self._calc_wrench_compiled(x, x_ref, out=u)
+                if w is not u:  # the Python path's wrench
+                    u[:] = w
+                if self._allocation is not None:  # x and u are float64 arrays: the unchecked float path
                     self._allocation.CalcThrustCommandFloats(
                         u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
                     )
-                elif T is float:
+                return
+            u = self.CalcWrench(x, x_ref, a_W)
+            discrete_state.set_value(self._wrench_index, u)
+            if self._allocation is not None:
+                if T is float:
                     self._allocation.CalcThrustCommand(
                         u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
                     )

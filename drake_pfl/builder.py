@@ -13,9 +13,11 @@ its ports. The sampled closed loop:
     wind ─► aerodynamic_drag (on the plant's state) ─► plant's applied generalized forces
     plant ─► imus ─► state_estimator (feedback: estimated | observed)
 
-A constant set point (`HeldReference`) is held by the controller itself, and the `reference`
-source then feeds the exported output only; a moving one (a sinusoid, a crane's plumb set point,
-play's slider offset) is the controller's `reference` input.
+A constant set point (`HeldReference`) is held by the controller itself, and its `reference`
+output is the station's (no `reference` source: every system in the diagram costs each integrator
+step a share of Drake's bookkeeping, about 1 % of the loop each); a moving one (a sinusoid, a
+crane's plumb set point, play's slider offset) comes from the `reference` source into the
+controller's `reference` input.
 
 With the thrusters (actuation: thrusters) the sampled controller's update also allocates u to
 the thrusters (the flight controller's mixer) and holds their commands:
@@ -613,7 +615,12 @@ def AddSuspendedPlatform(
         )
         for mode in modes
     ]
-    reference = AddReference(builder, scenario, crane)
+    # A held set point is reported by the controller's own `reference` output (no source system).
+    reference = (
+        AddReference(builder, scenario, crane)
+        if held_reference is None
+        else controllers[0].controller.get_reference_output_port()
+    )
     if interactive:
         total = builder.AddNamedSystem("reference_with_offset", Adder(2, 2 * scenario.num_joints))
         builder.Connect(reference, total.get_input_port(0))

@@ -779,13 +779,16 @@ def test_the_base_acceleration_input_exists_only_when_asked_for():
         assert block.controller.num_input_ports() == (3 if feed_forward else 2)
 
 
-def test_a_constant_reference_is_held_by_the_controller_without_a_port():
+def test_a_constant_reference_is_held_by_the_controller_without_a_port(monkeypatch):
     """Constructed with a constant reference, the controller has the state input only (the
     getter says why), and its sampled update gives the port-fed controller's held wrench and
     thrust commands to the bit, on the Python path and on the compiled one; its AutoDiffXd copy
     (Linearize) holds the same reference; a reference of the wrong size or not finite is
-    refused, naming it. The builder holds the scenario's set point for a constant reference
-    only: not for a moving one, nor with play's offset input."""
+    refused, naming it. Its `reference` output reports the held set point (never recomputed:
+    it depends on nothing); a port-fed controller has none (the getter says why). The builder
+    holds the scenario's set point for a constant reference only: not for a moving one, nor with
+    play's offset input; a held set point is the station's `reference` output, with no source
+    system of its own."""
     from pydrake.systems.framework import DiagramBuilder
 
     from drake_pfl.builder import AddSuspendedPlatform
@@ -804,6 +807,26 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port():
     assert fed.constant_reference() is None
     with pytest.raises(RuntimeError, match=r"no reference input port; it holds the constant reference"):
         held.get_reference_input_port()
+    with pytest.raises(RuntimeError, match=r"no reference output port; it reads its reference input"):
+        fed.get_reference_output_port()
+    for system in (held, held.ToAutoDiffXd()):
+        port = system.get_reference_output_port()
+        assert port.get_name() == "reference" and held.num_output_ports() == fed.num_output_ports() + 1
+        context = system.CreateDefaultContext()
+        value = port.Eval(context)
+        assert [getattr(v, "value", lambda v=v: v)() for v in value] == x_ref.tolist()
+    # Depends on nothing: a new time, state or wrench does not recompute it.
+    calls = []
+    calc = type(held)._CalcHeldReference
+    monkeypatch.setattr(type(held), "_CalcHeldReference", lambda self, c, out: calls.append(1) or calc(self, c, out))
+    counted = PflController("suspended_platform", params, reference=x_ref, **options)
+    context = counted.CreateDefaultContext()
+    for t, x in enumerate(x for x, _ in random_states(5, 3, seed=3)):
+        context.SetTime(float(t))
+        counted.get_state_input_port().FixValue(context, x)
+        context.SetDiscreteState(0, x[:3])
+        np.testing.assert_array_equal(counted.get_reference_output_port().Eval(context), x_ref)
+    assert len(calls) == 1
     for bad in (x_ref[:5], np.where(np.arange(10) == 3, np.nan, x_ref)):
         with pytest.raises(ValueError, match=r"reference must be 10 finite numbers"):
             PflController("suspended_platform", params, reference=bad)
@@ -832,9 +855,19 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port():
 
     def reads_a_reference(name, **options):
         builder = DiagramBuilder()
-        AddSuspendedPlatform(builder, load_scenario(name), **options)
-        controller = builder.Build().GetSubsystemByName("pfl_controller_pfl_c" if options else "pfl_controller")
-        return controller.HasInputPort("reference")
+        ports = AddSuspendedPlatform(builder, load_scenario(name), **options)
+        diagram = builder.Build()
+        controller = diagram.GetSubsystemByName("pfl_controller_pfl_c" if options else "pfl_controller")
+        reads = controller.HasInputPort("reference")
+        # The station's reference: the `reference` source's for a port-fed controller, else the
+        # controller's own output (and no source in the diagram).
+        assert diagram.HasSubsystemNamed("reference") == reads
+        exported = ports.outputs["reference"]
+        assert (exported.get_system() is controller) == (not reads)
+        if not reads:
+            value = exported.Eval(exported.get_system().GetMyContextFromRoot(diagram.CreateDefaultContext()))
+            np.testing.assert_array_equal(value, load_scenario(name).x_ref())
+        return reads
 
     assert not reads_a_reference("case_a")
     assert reads_a_reference("tracking")  # a sinusoid added: the reference input

@@ -511,7 +511,10 @@ def PflController_(T):
         acceleration in the world, fed forward; unconnected, zero). Constructed with a constant
         `reference` (size 2n), the controller holds that set point itself, as Drake's LQR
         controllers hold their operating point, and has no `reference` input (the sampled
-        update then asks no port for it).
+        update then asks no port for it) but a `reference` output that reports the set point
+        (it depends on nothing: never recomputed, so a diagram can export the set point without
+        a source system of its own, which would cost every integrator step its share of Drake's
+        bookkeeping).
         Output port: `wrench` u (size n_u), in the yaw-free cable frame C: computed from
         the inputs (direct feedthrough) without `period`; with `period` [s], the wrench
         held since the last sample (the system's discrete state). With `period` and
@@ -605,6 +608,13 @@ def PflController_(T):
                 self._reference_port = None
                 # As the port would give it: float64 (the kernels' type), or AutoDiffXd constants.
                 self._x_ref = x_ref if T is float else np.array([AutoDiffXd(v) for v in x_ref], dtype=object)
+            self._held_reference_port = (
+                None
+                if self._constant_reference is None
+                else self.DeclareVectorOutputPort(
+                    "reference", 2 * n, self._CalcHeldReference, prerequisites_of_calc={self.nothing_ticket()}
+                )
+            )
             # Only when asked for (as Drake's InverseDynamicsController declares its reference
             # acceleration): the acceleration of the suspension point in the world (a crane's
             # trolley), fed forward as the uniform inertial field it makes (docs/crane.md);
@@ -655,6 +665,16 @@ def PflController_(T):
                     "constructed with (construct it with reference=None for the port)"
                 )
             return self._reference_port
+
+        def get_reference_output_port(self):
+            """The `reference` output: the constant set point (q_ref, v_ref) this controller
+            holds; a controller that reads its `reference` input has none."""
+            if self._held_reference_port is None:
+                raise RuntimeError(
+                    "PflController: no reference output port; it reads its reference input "
+                    "(construct it with a constant reference= for the held set point and its output)"
+                )
+            return self._held_reference_port
 
         def constant_reference(self):
             """The constant reference (q_ref, v_ref) this controller holds, or None if it reads
@@ -1183,6 +1203,9 @@ def PflController_(T):
             x = self._state_port.Eval(context)
             x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
             output.SetFromVector(self.CalcWrench(x, x_ref, self._base_acceleration(context)))
+
+        def _CalcHeldReference(self, context, output):
+            output.SetFromVector(self._x_ref)
 
         def _UpdateWrench(self, context, discrete_state):
             sample = self._sample

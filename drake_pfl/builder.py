@@ -346,6 +346,16 @@ def HeldReference(scenario: Scenario, *, interactive: bool = False) -> np.ndarra
     return scenario.x_ref() if scenario.reference_is_constant and not interactive else None
 
 
+def SampleWatch(scenario: Scenario, *, interactive: bool = False) -> float | None:
+    """The divergence bound (`divergence_velocity`) the sampled controller tests each sample's
+    state against itself (`PflController(divergence_velocity=)`), or None. Only where its input
+    is the plant's whole true state (true-state feedback, no crane's trolley beside the chain, not
+    play's session): then its update reads the very state the run's watch tests at each sample
+    (`simulate.advance`), so the test costs no Python call of its own there."""
+    whole_true_state = scenario.feedback == "true_state" and scenario.crane is None
+    return float(scenario.divergence_velocity) if whole_true_state and not interactive else None
+
+
 def AddReference(builder: DiagramBuilder, scenario: Scenario, crane: CranePorts | None = None) -> OutputPort:
     """A constant set point, or the sinusoidal reference as a TrajectorySource of the
     position's cubic Hermite interpolation and its derivative (q_ref, v_ref); with a crane whose
@@ -384,6 +394,7 @@ def AddPflController(
     hold: bool = False,
     mixer: bool = False,
     reference: np.ndarray | None = None,
+    divergence_velocity: float | None = None,
 ) -> ControllerBlock:
     """The PFL law of the scenario (or of `mode`) on the controller's nominal model; with `hold`,
     the wrench is held by the controller itself at controller.rate_hz (its discrete state),
@@ -391,7 +402,8 @@ def AddPflController(
     allocates u to the scenario's thrusters and holds the commands (`thrust_command`). Given a
     constant `reference` (q_ref, v_ref), the controller holds it itself, so that its sampled
     update asks no port for it (`block.reference` is then None); otherwise the reference is its
-    `reference` input."""
+    `reference` input. With `divergence_velocity` (and `hold`), its update tests each sample's
+    state by the run's divergence rule and ends the simulation there (`SampleWatch`)."""
     if mixer and not hold:
         raise ValueError("AddPflController: the mixer runs in the controller's sample; it needs hold=True")
     params = scenario.controller if mode is None else dataclasses.replace(scenario.controller, mode=mode)
@@ -405,6 +417,7 @@ def AddPflController(
             thrusters=scenario.thrusters if mixer else None,
             has_base_acceleration=scenario.feeds_base_acceleration,
             reference=reference,
+            divergence_velocity=divergence_velocity if hold else None,
         ),
     )
     return ControllerBlock(
@@ -612,6 +625,7 @@ def AddSuspendedPlatform(
             hold=loop == "sampled",
             mixer=mixer,
             reference=held_reference,
+            divergence_velocity=SampleWatch(scenario, interactive=interactive),
         )
         for mode in modes
     ]

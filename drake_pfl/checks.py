@@ -1,9 +1,13 @@
-"""One small checker for every config dataclass.
+"""One small checker for every config dataclass, and the one rule of a run's state.
 
 Each config dataclass (scenario, controller, sensors, wind, ...) has a method
 `check(self, c: Checker, ...)` beside its definition that states its own rules with the
 checker's verbs; a nested config is checked with `c.at("name")`. Every failure is one line,
 `SOURCE: field 'a.b.c' MESSAGE`, raised as `ConfigError`.
+
+`divergence_reason` is the rule by which a simulated state is a divergence (scenario field
+`divergence_velocity`), for every place that tests it: the run's watch (`simulate.advance`) and
+the sampled controller that tests the samples for it (`PflController(divergence_velocity=)`).
 """
 
 import math
@@ -17,6 +21,18 @@ class ConfigError(ValueError):
 
 # The historical name of the same error (scenario files were the first configs).
 ScenarioError = ConfigError
+
+
+def divergence_reason(x, t: float, v_max: float, n: int) -> str:
+    """Why the state x = (q, v) (n positions, then the joint speeds) at time t is a divergence:
+    not finite, or a joint speed beyond +-v_max [rad/s] (`divergence_velocity`); "" if it is none."""
+    values = x.tolist()
+    if not math.isfinite(sum(values)):  # a sum of finite states this large is a divergence too
+        return f"state not finite at t = {t:.4f} s"
+    speed = max(map(abs, values[n:]))
+    if speed > v_max:
+        return f"joint speed {speed:.3g} rad/s above divergence_velocity = {v_max:g} rad/s at t = {t:.4f} s"
+    return ""
 
 
 def _is_number(value) -> bool:

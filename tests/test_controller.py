@@ -918,3 +918,59 @@ def test_a_stretch_long_enough_takes_the_kernels_up_at_its_start(monkeypatch):
     run = build_run(scenario)
     assert take_up_kernels(run, 30.0) == ["pfl_controller"]
     assert not systems(run)[1].evaluates_compiled()
+
+
+@pytest.mark.parametrize("compiled_path", [False, True])
+def test_with_a_divergence_velocity_the_update_ends_the_simulation_at_a_divergent_state(compiled_path):
+    """PflController(divergence_velocity=): its sampled update tests the state it is given by the
+    run's divergence rule (`checks.divergence_reason`) and ends the simulation there, with the
+    reason (EventStatus.ReachedTermination), on the Python path and on the compiled sample
+    kernel's (a joint speed past the bound either way, a state that is not finite); within the
+    bound it acts as without one, to the bit; its AutoDiffXd copy keeps the bound; without a
+    period or with a bound that is not positive it is refused, naming it."""
+    from pydrake.systems.analysis import Simulator, SimulatorStatus
+
+    from drake_pfl.checks import divergence_reason
+    from drake_pfl.systems import pfl_controller
+    from drake_pfl.systems.thrusters import four_thrusters
+
+    if compiled_path and pfl_controller.compiled_sample_kernel() is None:
+        pytest.skip("numba not installed")
+    params, v_max = PflControllerParams(mode="pfl_c"), 3.0
+    options = dict(period=1e-3, thrusters=four_thrusters())
+    watched = PflController("suspended_platform", params, divergence_velocity=v_max, **options)
+    plain = PflController("suspended_platform", params, **options)
+    assert watched.divergence_velocity() == v_max and plain.divergence_velocity() is None
+    assert watched.ToAutoDiffXd().divergence_velocity() == v_max
+    if compiled_path:
+        assert watched.use_compiled_kernel() and plain.use_compiled_kernel() and watched._sample is not None
+    for bad, period in ((0.0, 1e-3), (-1.0, 1e-3), (float("nan"), 1e-3), (v_max, None)):
+        with pytest.raises(ValueError, match=r"divergence_velocity needs a period .* must be positive"):
+            PflController("suspended_platform", params, period=period, divergence_velocity=bad)
+
+    def run(controller, x, x_ref):
+        simulator = Simulator(controller)
+        context = simulator.get_mutable_context()
+        controller.get_state_input_port().FixValue(context, x)
+        controller.get_reference_input_port().FixValue(context, x_ref)
+        status = simulator.AdvanceTo(0.0025)
+        return status, context.get_time(), [context.get_discrete_state(i).value().copy() for i in range(2)]
+
+    rng = np.random.default_rng(12)
+    for x, x_ref in random_states(5, 6, seed=13):
+        x[5:] = rng.uniform(-0.9, 0.9, 5) * v_max  # within the bound
+        (a, t_a, held_a), (b, t_b, held_b) = run(watched, x, x_ref), run(plain, x, x_ref)
+        assert a.reason() == b.reason() == SimulatorStatus.ReturnReason.kReachedBoundaryTime and t_a == t_b
+        for u, w in zip(held_a, held_b):
+            np.testing.assert_array_equal(u, w)
+        for i, value in ((5 + rng.integers(5), 1.01 * v_max), (5 + rng.integers(5), -1.01 * v_max), (2, np.nan)):
+            bad = x.copy()
+            bad[i] = value
+            status, t, _ = run(watched, bad, x_ref)
+            assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition and t == 0.0
+            assert status.FormatMessage().endswith(f'"diverged: {divergence_reason(bad, 0.0, v_max, 5)}"')
+            if np.isnan(value):  # without the bound: refused, as before
+                with pytest.raises(pfl_controller.ControllerError, match="non-finite state"):
+                    run(plain, bad, x_ref)
+            else:  # without the bound: acted on
+                assert run(plain, bad, x_ref)[0].reason() == SimulatorStatus.ReturnReason.kReachedBoundaryTime

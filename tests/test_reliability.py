@@ -152,22 +152,32 @@ def test_less_than_a_period_in_the_wall_time_bound_is_a_stall(monkeypatch):
     assert r.sim_time_s < 0.01
 
 
+@pytest.mark.parametrize("tester", ["controller", "watch"])
 @pytest.mark.parametrize("watch_test", ["python", "compiled"])
 @pytest.mark.parametrize("speed_rows", ["as_found", "reversed"])
 def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_velocity(
-    speed_rows, watch_test, monkeypatch
+    speed_rows, watch_test, tester, monkeypatch
 ):
-    """The watch reads the plant's own state at every sample: with the bound at half the largest
-    joint speed of the free run, the run stops at the first sample past it, with the samples
-    before it logged. The same with the speeds' rows not one slice of the state (reversed): the
-    watch's general path, which the common step's branch must agree with. A run of 0.3 s tests
-    each sample in Python; one of 0.6 s takes its kernels up at the start (`take_up_kernels`),
-    and its watch tests each sample with the compiled test (counted here)."""
+    """Every sample's state is tested: with the bound at half the largest joint speed of the
+    free run, the run stops at the first sample past it, with the samples before it logged.
+    Fed the plant's whole true state (case A), the sampled controller tests each sample itself
+    (`builder.SampleWatch`; its update reads that state anyway) and ends the run, and the watch
+    leaves the samples to it; without that (SampleWatch off here, as for estimated feedback or a
+    crane) the watch reads the plant's own state at every sample, also with the speeds' rows not
+    one slice of the state (reversed: the watch's general path, which the common step's branch
+    must agree with). A run of 0.3 s tests each sample in Python; one of 0.6 s takes its kernels
+    up at the start (`take_up_kernels`): the controller's test is then its compiled sample
+    kernel's, the watch's its compiled test (counted here). The same stop, logs and reason
+    either way."""
+    import drake_pfl.builder as builder_module
     import drake_pfl.studies.simulate as simulate_module
+    from drake_pfl.systems import pfl_controller
 
     if speed_rows == "reversed":
         view = simulate_module._plant_state_view
         monkeypatch.setattr(simulate_module, "_plant_state_view", lambda run: (view(run)[0], view(run)[1][::-1]))
+    if tester == "watch":
+        monkeypatch.setattr(builder_module, "SampleWatch", lambda scenario, interactive=False: None)
     t_final = {"python": 0.3, "compiled": 0.6}[watch_test]
     kernel, calls = simulate_module.compiled_within(), []
     if watch_test == "compiled" and kernel is None:
@@ -176,6 +186,11 @@ def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_vel
         monkeypatch.setattr(
             simulate_module, "compiled_within", lambda: lambda x, rows, v: calls.append(1) or kernel(x, rows, v)
         )
+    reasons = []  # the controller's own tests that found a divergence
+    rule = pfl_controller.divergence_reason
+    monkeypatch.setattr(
+        pfl_controller, "divergence_reason", lambda *args: (lambda r: (r and reasons.append(r)) or r)(rule(*args))
+    )
     s = load_scenario("case_a")
     free = simulate(scenario=s, t_final=t_final)
     speeds = np.abs(free.v).max(axis=1)
@@ -186,14 +201,18 @@ def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_vel
     assert r.outcome == "diverged" and "above divergence_velocity" in r.reason
     assert r.sim_time_s == pytest.approx(free.t[k], abs=1e-12) and len(r.t) == k
     np.testing.assert_array_equal(r.q, free.q[:k])
-    assert (len(calls) >= k) if watch_test == "compiled" else not calls
+    if tester == "controller":
+        assert reasons == [r.reason] and not calls  # its one finding is the run's reason
+    else:
+        assert not reasons and ((len(calls) >= k) if watch_test == "compiled" else not calls)
 
 
 def test_the_watchs_compiled_test_decides_as_its_rule():
     """The compiled test of a sample (`compiled_within`) against the rule with its reasons
-    (`_check_state`): finite states within the bound, at it, past it either way, a NaN or an
-    infinity in a position or a speed, and finite states whose sum overflows."""
-    from drake_pfl.studies.simulate import _check_state, compiled_within
+    (`checks.divergence_reason`): finite states within the bound, at it, past it either way, a
+    NaN or an infinity in a position or a speed, and finite states whose sum overflows."""
+    from drake_pfl.checks import divergence_reason
+    from drake_pfl.studies.simulate import compiled_within
 
     kernel = compiled_within()
     if kernel is None:
@@ -210,7 +229,7 @@ def test_the_watchs_compiled_test_decides_as_its_rule():
     for x in states:
         view = x.copy()
         view.setflags(write=False)  # as the plant's state view is
-        assert kernel(view, rows, v_max) == (_check_state(x, 0.0, v_max, 5) == ""), x
+        assert kernel(view, rows, v_max) == (divergence_reason(x, 0.0, v_max, 5) == ""), x
 
 
 def test_the_crane_trolleys_speed_is_no_joint_speed_of_the_divergence_watch():

@@ -13,12 +13,12 @@ import math
 import time
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
-from drake_pfl.builder import PLANT, AddSuspendedPlatform, ExportStationPorts, SetScenarioState
-from drake_pfl.checks import Checker
+from drake_pfl.builder import CONTROLLER, PLANT, AddSuspendedPlatform, ExportStationPorts, SetScenarioState
+from drake_pfl.checks import Checker, divergence_reason
 from drake_pfl.scenario import Scenario
 from drake_pfl.studies.kpis import peak, response_time
 from drake_pfl.systems import compiled
@@ -290,17 +290,6 @@ class Outcome:
     wall_time_s: float
 
 
-def _check_state(x, t, v_max, n) -> str:
-    """Why the state x at time t is a divergence, or "" (its message; `advance` screens each sample first)."""
-    values = x.tolist()
-    if not math.isfinite(sum(values)):  # a sum of finite states this large is a divergence too
-        return f"state not finite at t = {t:.4f} s"
-    speed = max(map(abs, values[n:]))
-    if speed > v_max:
-        return f"joint speed {speed:.3g} rad/s above divergence_velocity = {v_max:g} rad/s at t = {t:.4f} s"
-    return ""
-
-
 def _within_kernel(x, rows, v_max):  # pragma: no cover (compiled)
     """The watch's test of a sample, compiled: the plant's state x finite (its sum: a sum of finite
     states this large is a divergence too) and every joint speed x[rows] within +-v_max. The same
@@ -360,9 +349,12 @@ def take_up_kernels(run: Run, t_final: float) -> list[str]:
 
 def advance(run: Run, t_final: float) -> Outcome:
     """Advances `run` to t_final, watching it: the state at every controller sample and at the
-    end, and the integrator's progress at every step. A long stretch takes the kernels up at its
-    start (`take_up_kernels`); while the run's systems run compiled kernels (numba loaded
-    anyway), the watch tests each sample with its compiled test too (`compiled_within`)."""
+    end (`checks.divergence_reason`), and the integrator's progress at every step. A long
+    stretch takes the kernels up at its start (`take_up_kernels`); while the run's systems run
+    compiled kernels (numba loaded anyway), the watch tests each sample with its compiled test
+    too (`compiled_within`). Where the sampled controller is fed the plant's whole true state it
+    tests each sample itself, in the update that reads that state anyway, and ends the run there
+    (`builder.SampleWatch`); the watch then leaves the samples to it and reports the same reason."""
     scenario, simulator, context = run.scenario, run.simulator, run.context
     state_port = run.station.GetOutputPort("state")
     station_context = run.station.GetMyContextFromRoot(context)
@@ -378,6 +370,11 @@ def advance(run: Run, t_final: float) -> Outcome:
         watch["outcome"], watch["reason"] = outcome, reason
         return EventStatus.ReachedTermination(run.root, reason)
 
+    # The sampled controller tests each sample's state itself when it is fed the plant's whole
+    # true state (`builder.SampleWatch`: its update reads that state anyway), ending the run there;
+    # the watch then leaves the samples to it and keeps the steps.
+    controller = run.station.GetSubsystemByName(CONTROLLER) if run.station.HasSubsystemNamed(CONTROLLER) else None
+    samples_tested = controller is not None and controller.divergence_velocity() == v_max
     x_view, speed_rows = _plant_state_view(run)
     rows = np.array(speed_rows, dtype=np.int64)
     lo, hi = speed_rows[0], speed_rows[-1] + 1
@@ -395,7 +392,7 @@ def advance(run: Run, t_final: float) -> Outcome:
         with no port evaluation)."""
         if within(x_view.tolist()):
             return ""
-        reason = _check_state(state_port.Eval(station_context), t, v_max, n)
+        reason = divergence_reason(state_port.Eval(station_context), t, v_max, n)
         return reason or f"the plant's state is not finite at t = {t:.4f} s"
 
     def monitor(root_context):
@@ -409,6 +406,8 @@ def advance(run: Run, t_final: float) -> Outcome:
             short_steps = 0
             next_sample = t + sample_step
             sample_wall = perf_counter()
+            if samples_tested:
+                return succeeded
             if within_kernel(x_view, rows, v_max) if within_kernel is not None else within(x_view.tolist()):
                 return succeeded
             reason = diverged(t)  # the Python test decides (the compiled one agrees with it: tested)
@@ -454,7 +453,15 @@ def advance(run: Run, t_final: float) -> Outcome:
     try:
         simulator.Initialize()
         if watch["outcome"] == "completed":
-            simulator.AdvanceTo(t_final)
+            status = simulator.AdvanceTo(t_final)
+            if (
+                watch["outcome"] == "completed"
+                and status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+            ):
+                # Ended by a system: the controller's test of a sample (its reason, by the same rule).
+                t = context.get_time()
+                reason = divergence_reason(state_port.Eval(station_context), t, v_max, n)
+                stop("diverged", reason or status.FormatMessage())
     except ControllerError as e:
         stop("controller_refused", f"stopped at t = {context.get_time():.4f} s: {e}")
     except EstimatorFailure as e:
@@ -482,7 +489,7 @@ def advance(run: Run, t_final: float) -> Outcome:
     if watch["outcome"] == "completed":
         simulator.AdvancePendingEvents()  # the updates of the last sample time
         t = context.get_time()
-        reason = _check_state(state_port.Eval(station_context), t, v_max, n)
+        reason = divergence_reason(state_port.Eval(station_context), t, v_max, n)
         if reason:
             stop("diverged", reason)
         elif estimate_port is not None and not np.isfinite(estimate_port.Eval(station_context)).all():

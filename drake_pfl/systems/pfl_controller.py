@@ -66,10 +66,10 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.math import inv as drake_inv
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_pfl.checks import Checker
+from drake_pfl.checks import Checker, divergence_reason
 from drake_pfl.model import PLATFORM_BODY, WRENCH_FRAME, WrenchJacobian, get_mechanism, make_plant
 from drake_pfl.systems import compiled
 from drake_pfl.systems.chain_model import ChainModel, compiled_mass_bias_kernel, mass_bias_kernel, warm_up_mass_bias
@@ -339,12 +339,14 @@ def compiled_kernel_3_2():
 # Their constant arguments are packed into `floats` and `ints` (`_pack_sample_arguments`, the
 # layout below), since numba's dispatch costs about 65 ns per array argument. True when the
 # wrench u (and the thrusts f) are written; False, with nothing written to f, when the state is
-# not finite (its sum, the update's own test) or the law refuses: the update then decides on the
-# Python path, as before. One call in place of three spares their dispatch (docs/performance.md).
-_SF_MAX_COND, _SF_TAU_LOW, _SF_TAU_HIGH, _SF_F_MIN, _SF_F_MAX = 0, 1, 2, 3, 4
-_SF_YAW, _SF_G, _SF_JACOBIAN, _SF_Q, _SF_LOW, _SF_HIGH, _SF_NVEC, _SF_GAINS = 5, 8, 11, 38, 50, 54, 58, 62
-# floats: the scalars above; yaw (position or -1, offset, sign); g_W (3); J_y's fit (3 x 9); Q (4 x 3),
-# low, high, n (4 each); the gains (2 nv); then the chain table (links x columns, row-major).
+# not finite (its sum, the update's own test), a joint speed is beyond +-v_max (the divergence
+# test, `divergence_velocity`) or the law refuses: the update then decides on the Python path.
+# One call in place of three spares their dispatch (docs/performance.md).
+_SF_MAX_COND, _SF_TAU_LOW, _SF_TAU_HIGH, _SF_F_MIN, _SF_F_MAX, _SF_V_MAX = 0, 1, 2, 3, 4, 5
+_SF_YAW, _SF_G, _SF_JACOBIAN, _SF_Q, _SF_LOW, _SF_HIGH, _SF_NVEC, _SF_GAINS = 6, 9, 12, 39, 51, 55, 59, 63
+# floats: the scalars above (v_max: the divergence bound on the joint speeds the update tests, inf
+# for none); yaw (position or -1, offset, sign); g_W (3); J_y's fit (3 x 9); Q (4 x 3), low, high,
+# n (4 each); the gains (2 nv); then the chain table (links x columns, row-major).
 _SI_POSITION, _SI_ALLOCATE, _SI_COMPENSATION, _SI_COUPLING, _SI_LINKS, _SI_COLUMNS, _SI_WRAPS = range(7)
 # ints: q_j's position, allocate, compensation, coupling (0 or 1), the chain's links and columns,
 # the number of yaw wraps, then the wraps.
@@ -357,6 +359,10 @@ def _sample_kernel(x, x_ref, floats, ints, M, h, u, f):  # pragma: no cover (com
     if not math.isfinite(s):
         return False
     nx = x.shape[0]
+    v_max = floats[_SF_V_MAX]
+    for i in range(nx // 2, nx):
+        if x[i] > v_max or x[i] < -v_max:
+            return False
     links, columns = ints[_SI_LINKS], ints[_SI_COLUMNS]
     start = _SF_GAINS + nx
     chain = floats[start : start + links * columns].reshape((links, columns))
@@ -386,12 +392,13 @@ def _sample_kernel(x, x_ref, floats, ints, M, h, u, f):  # pragma: no cover (com
     return True
 
 
-def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
+def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None, v_max=math.inf):
     """(floats, ints) of `_sample_kernel` for the chain table `chain`, the field g_W, the law's
     constant arguments `law` (q_j's position, the J_y fit (3 x 9), gains, wraps, coupling,
-    max_cond: PflController's `_compiled_args`) and, for the thrusts, `allocation`: (the yaw map's
+    max_cond: PflController's `_compiled_args`), for the thrusts `allocation`: (the yaw map's
     position or None, offset, sign, and the closed form's Q, low, high, n, tau_low, tau_high,
-    f_min, f_max: ThrustAllocation's `_compiled_args`); None: no thrusts."""
+    f_min, f_max: ThrustAllocation's `_compiled_args`; None: no thrusts), and the divergence
+    bound v_max on the joint speeds (inf: none)."""
     position, jacobian, gains, wrap, coupling, max_cond = law
     yaw, Q, low, high, nvec, tau_low, tau_high, f_min, f_max = (
         ((-1.0, 0.0, 1.0), np.zeros((4, 3)), *[np.zeros(4)] * 3, 0.0, 0.0, 0.0, 0.0)
@@ -400,7 +407,7 @@ def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
     )
     floats = np.concatenate(
         [
-            [max_cond, tau_low, tau_high, f_min, f_max],
+            [max_cond, tau_low, tau_high, f_min, f_max, v_max],
             [-1.0 if yaw[0] is None else float(yaw[0]), yaw[1], yaw[2]],
             g_W, np.ravel(jacobian), np.ravel(Q), low, high, nvec, gains, np.ravel(chain),
         ]
@@ -521,6 +528,14 @@ def PflController_(T):
         `thrusters` (a ThrustersConfig) also `thrust_command` (size thrusters.count): the
         allocation of that held u at its sample's state, held with it (the mixer).
 
+        With `divergence_velocity` [rad/s] (and `period`), the sampled update (float) also tests
+        the state it is given by the run's divergence rule (`checks.divergence_reason`: not
+        finite, or a joint speed beyond +-divergence_velocity) and ends the simulation there
+        (EventStatus.ReachedTermination, with the reason) instead of acting on it. Fed the
+        plant's whole true state, that is the run's own test of each sample, at no call of its
+        own: its compiled sample kernel reads the state anyway (`simulate.advance` then leaves
+        the samples to it; builder.SampleWatch says when).
+
         The controller evaluates its model in one private plant context, so one instance
         serves one simulation at a time; parallel runs build their own diagrams.
         """
@@ -533,9 +548,16 @@ def PflController_(T):
             thrusters=None,
             has_base_acceleration: bool = False,
             reference=None,
+            divergence_velocity=None,
             converter=None,
         ):
             LeafSystem_[T].__init__(self, converter)
+            if divergence_velocity is not None and (period is None or not divergence_velocity > 0):
+                raise ValueError(
+                    "PflController: divergence_velocity needs a period (it is tested in the sampled update) "
+                    f"and must be positive, got {divergence_velocity!r}"
+                )
+            self._divergence_velocity = None if divergence_velocity is None else float(divergence_velocity)
             if thrusters is not None and period is None:
                 raise ValueError("PflController: thrusters (the mixer) need a period: it runs in the sampled update")
             if params.mode not in CONTROLLER_MODES:
@@ -650,6 +672,7 @@ def PflController_(T):
                 other._thrusters,
                 other._has_base_acceleration,
                 other._constant_reference,
+                other._divergence_velocity,
                 converter=converter,
             )
 
@@ -675,6 +698,11 @@ def PflController_(T):
                     "(construct it with a constant reference= for the held set point and its output)"
                 )
             return self._held_reference_port
+
+        def divergence_velocity(self) -> float | None:
+            """The divergence bound [rad/s] the sampled update tests each state against (it then
+            ends the simulation), or None."""
+            return self._divergence_velocity
 
         def constant_reference(self):
             """The constant reference (q_ref, v_ref) this controller holds, or None if it reads
@@ -917,6 +945,8 @@ def PflController_(T):
                 acted += ok
             if acted:
                 assert self._period is None or self._wrench_index == 0  # the update writes the wrench as group 0
+                if self._divergence_velocity is not None:  # checked above with none: it refuses nothing then
+                    floats[_SF_V_MAX] = self._divergence_velocity
                 thrusts = self._thrust_command_index if allocates else None
                 self._sample = (kernel, floats, ints, M, h, thrusts, no_thrusts)
 
@@ -1228,9 +1258,13 @@ def PflController_(T):
                             u, x, out=discrete_state.get_mutable_value(self._thrust_command_index)
                         )
                     return
-                # Refused or not finite: the steps below decide (on a copy of the state, the
-                # type the other kernels take).
+                # Refused, not finite or past the divergence bound: the steps below decide (on a
+                # copy of the state, the type the other kernels take).
             x = self._state_port.Eval(context)
+            if self._divergence_velocity is not None and T is float:
+                reason = divergence_reason(x, context.get_time(), self._divergence_velocity, self._n)
+                if reason:
+                    return EventStatus.ReachedTermination(self, f"diverged: {reason}")
             x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
             # No call at all when the port is not declared.
             a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)

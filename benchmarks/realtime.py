@@ -7,7 +7,10 @@ baseline measured in the same run: the plant alone (same URDF, no control, no ac
 the scenario's integrator: RK3, error-controlled, max step 1 ms). The configurations are
 run interleaved, `--repeats` rounds, and the best of each is kept, so that a passing load
 spike does not land on one figure only; the targets are judged on those best figures and on the
-median of each round's ratio to that round's own baseline (a slow spell then hits both).
+median of each round's ratio to that round's own baseline (a slow spell then hits both), with
+`--repeats 6` on the shared 2-core host: with three rounds, rounds of the same code have given the
+thruster loop 1.20 x (below its floor) and 3.21 x, and its best 1.58 to 2.29 x from run to run
+(docs/performance.md, 'This round').
 Printed with the machine (CPU model, cores) and its load average before and after: absolute
 times depend on both, ratios much less.
 

@@ -1,15 +1,15 @@
 """Speed of the closed loop relative to the plant alone, and the floors under it.
 
-    python benchmarks/realtime.py [--repeats 3] [--duration T] [--profile N] [--no-estimated]
+    python benchmarks/realtime.py [--repeats 6] [--duration T] [--profile N] [--no-estimated]
 
 Every figure of case A (diagrams/case_a.yaml, 30 s) is a wall time and its ratio to the
 baseline measured in the same run: the plant alone (same URDF, no control, no actuation,
 the scenario's integrator: RK3, error-controlled, max step 1 ms). The configurations are
 run interleaved, `--repeats` rounds, and the best of each is kept, so that a passing load
 spike does not land on one figure only; the targets are judged on those best figures and on the
-median of each round's ratio to that round's own baseline (a slow spell then hits both), with
-`--repeats 6` on the shared 2-core host: with three rounds, rounds of the same code have given the
-thruster loop 1.20 x (below its floor) and 3.21 x, and its best 1.58 to 2.29 x from run to run
+median of each round's ratio to that round's own baseline (a slow spell then hits both), over
+six rounds by default: on the shared 2-core host, with three, rounds of the same code have given
+the thruster loop 1.20 x (below its floor) and 3.21 x, and its best 1.58 to 2.29 x from run to run
 (docs/performance.md, 'This round').
 Printed with the machine (CPU model, cores) and its load average before and after: absolute
 times depend on both, ratios much less.
@@ -567,7 +567,7 @@ def profile_simulate(scenario, top: int) -> str:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=6)
     parser.add_argument(
         "--profile", type=int, default=0, metavar="N", help="print the N top functions of a simulate() run"
     )

@@ -349,9 +349,12 @@ def HeldReference(scenario: Scenario, *, interactive: bool = False) -> np.ndarra
 def SampleWatch(scenario: Scenario, *, interactive: bool = False) -> float | None:
     """The divergence bound (`divergence_velocity`) the sampled controller tests each sample's
     state against itself (`PflController(divergence_velocity=)`), or None. Only where its input
-    is the plant's whole true state (true-state feedback, no crane's trolley beside the chain, not
-    play's session): then its update reads the very state the run's watch tests at each sample
-    (`simulate.advance`), so the test costs no Python call of its own there."""
+    is the plant's whole true state (true-state feedback: not `observed`, whose estimator updates
+    its own state at the samples beside it; no crane's trolley beside the chain; not play's
+    session): then its update reads the very state the run's watch tests at each sample, so the
+    test costs no Python call of its own there. `simulate.advance` leaves the samples to it only
+    where it is the one system that updates a state at the samples (not beside a sampled drag's
+    hold, say)."""
     whole_true_state = scenario.feedback == "true_state" and scenario.crane is None
     return float(scenario.divergence_velocity) if whole_true_state and not interactive else None
 

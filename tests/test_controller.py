@@ -540,6 +540,9 @@ def test_sample_kernel_is_the_update_and_equals_its_parts(thrusters, mode, compe
         if allocation is not None:
             np.testing.assert_array_equal(updated.value(1), allocation.CalcThrustCommandFloats(expected, x))
     assert len(kernel.signatures) == signatures and len(calls) == 200  # one call per update
+    # One specialization in all: the state read-only, as the update passes it and the warm-up
+    # and the take-up's check compile and verify it.
+    assert len(kernel.signatures) == 1 and not kernel.signatures[0][0].mutable
     singular = np.zeros(10)
     singular[1] = np.pi / 2  # q2 = pi/2: the q1 and q3 axes align
     controller.get_state_input_port().FixValue(context, singular)
@@ -811,7 +814,9 @@ def test_a_constant_reference_is_held_by_the_controller_without_a_port(monkeypat
         fed.get_reference_output_port()
     for system in (held, held.ToAutoDiffXd()):
         port = system.get_reference_output_port()
-        assert port.get_name() == "reference" and held.num_output_ports() == fed.num_output_ports() + 1
+        assert port.get_name() == "reference" and system.num_output_ports() == fed.num_output_ports() + 1
+        assert port.get_index() == system.num_output_ports() - 1  # after `wrench` (output 0) and the rest
+        assert system.get_wrench_output_port().get_index() == 0
         context = system.CreateDefaultContext()
         value = port.Eval(context)
         assert [getattr(v, "value", lambda v=v: v)() for v in value] == x_ref.tolist()

@@ -158,7 +158,7 @@ def test_less_than_a_period_in_the_wall_time_bound_is_a_stall(monkeypatch):
 def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_velocity(
     speed_rows, watch_test, tester, monkeypatch
 ):
-    """Every sample's state is tested: with the bound at half the largest joint speed of the
+    """Every sample's state is tested: with the bound at 0.95 of the largest joint speed of the
     free run, the run stops at the first sample past it, with the samples before it logged.
     Fed the plant's whole true state (case A), the sampled controller tests each sample itself
     (`builder.SampleWatch`; its update reads that state anyway) and ends the run, and the watch
@@ -194,8 +194,9 @@ def test_a_run_stops_at_the_first_sample_whose_joint_speed_passes_divergence_vel
     s = load_scenario("case_a")
     free = simulate(scenario=s, t_final=t_final)
     speeds = np.abs(free.v).max(axis=1)
-    s.divergence_velocity = 0.5 * speeds.max()
+    s.divergence_velocity = 0.95 * speeds.max()
     k = int(np.argmax(speeds > s.divergence_velocity))
+    assert k > 5  # samples before the stop: their logs are compared below
     calls.clear()
     r = simulate(scenario=s, t_final=t_final)
     assert r.outcome == "diverged" and "above divergence_velocity" in r.reason
@@ -230,6 +231,27 @@ def test_the_watchs_compiled_test_decides_as_its_rule():
         view = x.copy()
         view.setflags(write=False)  # as the plant's state view is
         assert kernel(view, rows, v_max) == (divergence_reason(x, 0.0, v_max, 5) == ""), x
+    # The controller's sample kernel, which tests the samples where the controller is fed the
+    # plant's whole true state: with the bound it acts where it acts without one and the rule
+    # finds no divergence, and nowhere else.
+    from drake_pfl.systems.pfl_controller import _SF_V_MAX, PflController, PflControllerParams
+
+    controller = PflController("suspended_platform", PflControllerParams(), period=1e-3, divergence_velocity=v_max)
+    assert controller.use_compiled_kernel() and controller._sample is not None
+    sample, floats, ints, M, h, _, no_thrusts = controller._sample
+    unbounded = floats.copy()
+    assert floats[_SF_V_MAX] == v_max
+    unbounded[_SF_V_MAX] = np.inf
+    x_ref, acted = np.zeros(10), 0
+    for x in states:
+        view = x.copy()
+        view.setflags(write=False)  # as the update passes it
+        free = sample(view, x_ref, unbounded, ints, M, h, np.empty(3), no_thrusts)
+        acted += free
+        assert sample(view, x_ref, floats, ints, M, h, np.empty(3), no_thrusts) == (
+            free and divergence_reason(x, 0.0, v_max, 5) == ""
+        ), x
+    assert acted > 20  # the law acts on most of them (it refuses near q2 = +-pi/2)
 
 
 def test_the_crane_trolleys_speed_is_no_joint_speed_of_the_divergence_watch():
@@ -250,3 +272,73 @@ def test_a_scenario_changed_after_loading_is_checked_again_when_run():
     s.controller.rate_hz = 100.0
     with pytest.raises(ConfigError, match=r"field 'sensors\.platform_imu\.rate_hz' must divide controller\.rate_hz"):
         simulate(scenario=s, t_final=0.01)
+
+
+def test_the_controller_tests_the_samples_only_where_it_is_fed_the_plants_whole_true_state():
+    """`builder.SampleWatch`: the sampled controller gets the run's divergence bound on true-state
+    feedback with a fixed suspension point only (not observed or estimated feedback, whose
+    estimator updates its own state at the samples; not the crane, whose controller sees the
+    chain only; not play's session); and `advance` leaves the samples to it only where it is the
+    one system with a state that events update (not beside a sampled drag's hold)."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_pfl.builder import CONTROLLER, AddSuspendedPlatform, SampleWatch
+    from drake_pfl.studies.simulate import _the_only_state_update, build_run
+
+    def bound(scenario, **options):
+        builder = DiagramBuilder()
+        AddSuspendedPlatform(builder, scenario, **options)
+        diagram = builder.Build()
+        name = f"{CONTROLLER}_pfl_c" if options else CONTROLLER
+        return diagram.GetSubsystemByName(name).divergence_velocity()
+
+    case_a = load_scenario("case_a")
+    assert bound(case_a) == SampleWatch(case_a) == case_a.divergence_velocity
+    assert bound(load_scenario("case_a_thrusters")) == case_a.divergence_velocity
+    observed = dataclasses.replace(load_scenario("case_a_estimated"), feedback="observed")
+    for scenario in (load_scenario("case_a_estimated"), observed, load_scenario("crane_pfl_c")):
+        assert SampleWatch(scenario) is None and bound(scenario) is None, scenario.feedback
+    assert SampleWatch(case_a, interactive=True) is None and bound(case_a, interactive=True) is None
+    run = build_run(case_a)
+    assert _the_only_state_update(run.root, run.root.GetSubsystemByName(CONTROLLER))
+    windy = load_scenario("wind_heavy_load")
+    windy.wind.drag_update = "sampled"
+    run = build_run(windy)
+    controller = run.root.GetSubsystemByName(CONTROLLER)
+    assert controller.divergence_velocity() == windy.divergence_velocity  # it tests; the watch too
+    assert not _the_only_state_update(run.root, controller)
+
+
+def test_a_termination_that_is_no_divergence_is_raised_not_reported():
+    """A run ended by a system for a reason the watch's rule does not find (here the controller's
+    bound no longer the scenario's: changed after build_run) is raised with the reason, never
+    reported as a divergence."""
+    from drake_pfl.studies.simulate import advance, build_run
+
+    s = load_scenario("case_a")
+    s = dataclasses.replace(s, initial_state=JointState(q=[0.1, 0.2, 0.4, -0.1, -0.2]), divergence_velocity=0.3)
+    run = build_run(s)
+    run.scenario.divergence_velocity = 50.0
+    with pytest.raises(RuntimeError, match=r"which is no divergence by divergence_velocity = 50 rad/s"):
+        advance(run, 0.5)
+
+
+def test_a_step_that_ends_just_before_a_sample_is_still_the_watchs_to_test(monkeypatch):
+    """Where the controller tests the samples, the watch leaves it only the steps that end at a
+    sample time: a step of a blow-up that ends within the last microsecond before a sample (the
+    error-controlled integrator shrinking its steps) is tested by the watch, as before, so the
+    run stops there with the same time and reason as with the watch alone (found by an outside
+    review: case B, all gains 3e4, the bound just under the speed at that step)."""
+    import drake_pfl.builder as builder_module
+    from drake_pfl.systems.pfl_controller import resolve_gains
+
+    s = load_scenario("case_b")
+    gains = resolve_gains(s.controller, s.mechanism)
+    s.controller = dataclasses.replace(s.controller, **{k: [3e4] * len(v) for k, v in gains.items()})
+    s.divergence_velocity = 830.822
+    fused = simulate(scenario=s, t_final=0.05)
+    monkeypatch.setattr(builder_module, "SampleWatch", lambda scenario, interactive=False: None)
+    alone = simulate(scenario=s, t_final=0.05)
+    assert fused.outcome == alone.outcome == "diverged"
+    assert 0.0009 < alone.sim_time_s < 0.001  # off the sample grid: the case under test
+    assert (fused.sim_time_s, fused.reason, len(fused.t)) == (alone.sim_time_s, alone.reason, len(alone.t))

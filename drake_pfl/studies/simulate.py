@@ -335,6 +335,20 @@ def _plant_state_view(run: Run) -> tuple[np.ndarray, list[int]]:
     return x, [nq + plant.GetJointByName(name).velocity_start() for name in run.scenario.mechanism.joints]
 
 
+def _the_only_state_update(diagram, controller) -> bool:
+    """True if `controller` is the one system of `diagram` (nested diagrams too) with a discrete
+    or abstract state, i.e. the only one whose events change a state at the samples."""
+    for system in diagram.GetSystems():
+        if system is controller:
+            continue
+        if hasattr(system, "GetSystems"):
+            if not _the_only_state_update(system, controller):
+                return False
+        elif system.num_discrete_state_groups() > 0 or system.num_abstract_states() > 0:
+            return False
+    return True
+
+
 def take_up_kernels(run: Run, t_final: float) -> list[str]:
     """Takes up now the compiled kernels of the run's systems whose countdowns would run out
     within the stretch from the run's time to t_final (`compiled.use_compiled_kernels`, counting
@@ -372,9 +386,18 @@ def advance(run: Run, t_final: float) -> Outcome:
 
     # The sampled controller tests each sample's state itself when it is fed the plant's whole
     # true state (`builder.SampleWatch`: its update reads that state anyway), ending the run there;
-    # the watch then leaves the samples to it and keeps the steps.
+    # the watch then leaves the steps that end at a sample time to it (its own are on the same
+    # grid: k * period) and keeps every other step. Only where the controller is the one system
+    # that updates a state at the samples: then nothing else runs between the watch's old test
+    # and the controller's, so they decide alike (an update of another system, a sampled drag's
+    # hold say, would run on the sample's state before the controller ended the run).
     controller = run.station.GetSubsystemByName(CONTROLLER) if run.station.HasSubsystemNamed(CONTROLLER) else None
-    samples_tested = controller is not None and controller.divergence_velocity() == v_max
+    samples_tested = (
+        controller is not None
+        and controller.divergence_velocity() == v_max
+        and _the_only_state_update(run.root, controller)
+    )
+    rate = float(scenario.controller.rate_hz)
     x_view, speed_rows = _plant_state_view(run)
     rows = np.array(speed_rows, dtype=np.int64)
     lo, hi = speed_rows[0], speed_rows[-1] + 1
@@ -406,7 +429,7 @@ def advance(run: Run, t_final: float) -> Outcome:
             short_steps = 0
             next_sample = t + sample_step
             sample_wall = perf_counter()
-            if samples_tested:
+            if samples_tested and t == round(t * rate) * period:  # a sample time, as Drake computes it
                 return succeeded
             if within_kernel(x_view, rows, v_max) if within_kernel is not None else within(x_view.tolist()):
                 return succeeded
@@ -450,18 +473,11 @@ def advance(run: Run, t_final: float) -> Outcome:
     # A long stretch runs the kernels from its first sample, and the watch's test then compiled
     # too (numba is loaded anyway; the monitor reads within_kernel when it runs).
     within_kernel = compiled_within() if take_up_kernels(run, t_final) else None
+    status = None
     try:
         simulator.Initialize()
         if watch["outcome"] == "completed":
             status = simulator.AdvanceTo(t_final)
-            if (
-                watch["outcome"] == "completed"
-                and status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-            ):
-                # Ended by a system: the controller's test of a sample (its reason, by the same rule).
-                t = context.get_time()
-                reason = divergence_reason(state_port.Eval(station_context), t, v_max, n)
-                stop("diverged", reason or status.FormatMessage())
     except ControllerError as e:
         stop("controller_refused", f"stopped at t = {context.get_time():.4f} s: {e}")
     except EstimatorFailure as e:
@@ -482,6 +498,21 @@ def advance(run: Run, t_final: float) -> Outcome:
             stop("stalled", f"the integrator failed at t = {context.get_time():.4f} s: {text}")
         else:
             raise
+    if (
+        status is not None
+        and watch["outcome"] == "completed"
+        and status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+    ):
+        # Ended by a system, not the watch: only the controller's test of a sample may (its
+        # reason again by the one rule, from the plant's state).
+        t = context.get_time()
+        reason = divergence_reason(state_port.Eval(station_context), t, v_max, n)
+        if status.system() is not controller or not reason:
+            raise RuntimeError(
+                f"the run was ended at t = {t:.4f} s by {status.FormatMessage()!r}, which is no divergence by "
+                f"divergence_velocity = {v_max:g} rad/s (was the scenario changed after build_run?)"
+            )
+        stop("diverged", reason)
     wall = time.perf_counter() - wall_start
     if meshcat is not None:
         meshcat.StopRecording()

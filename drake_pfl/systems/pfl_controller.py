@@ -630,13 +630,6 @@ def PflController_(T):
                 self._reference_port = None
                 # As the port would give it: float64 (the kernels' type), or AutoDiffXd constants.
                 self._x_ref = x_ref if T is float else np.array([AutoDiffXd(v) for v in x_ref], dtype=object)
-            self._held_reference_port = (
-                None
-                if self._constant_reference is None
-                else self.DeclareVectorOutputPort(
-                    "reference", 2 * n, self._CalcHeldReference, prerequisites_of_calc={self.nothing_ticket()}
-                )
-            )
             # Only when asked for (as Drake's InverseDynamicsController declares its reference
             # acceleration): the acceleration of the suspension point in the world (a crane's
             # trolley), fed forward as the uniform inertial field it makes (docs/crane.md);
@@ -655,6 +648,8 @@ def PflController_(T):
                 )
             else:
                 self._wrench_index = self.DeclareDiscreteState(ny)  # zeros before t = 0
+                if self._wrench_index != 0:  # the sampled update writes it as the first group
+                    raise RuntimeError(f"PflController: the wrench is discrete group {self._wrench_index}, not 0")
                 if self._allocation is not None:
                     self._thrust_command_index = self.DeclareDiscreteState(thrusters.count)  # zeros too
                 self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0, update=self._UpdateWrench)
@@ -662,6 +657,14 @@ def PflController_(T):
             self._thrust_command_port = None
             if self._allocation is not None:
                 self._thrust_command_port = self.DeclareStateOutputPort("thrust_command", self._thrust_command_index)
+            # After `wrench` (output 0, as for a port-fed controller) and `thrust_command`.
+            self._held_reference_port = (
+                None
+                if self._constant_reference is None
+                else self.DeclareVectorOutputPort(
+                    "reference", 2 * n, self._CalcHeldReference, prerequisites_of_calc={self.nothing_ticket()}
+                )
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -944,7 +947,6 @@ def PflController_(T):
                     return
                 acted += ok
             if acted:
-                assert self._period is None or self._wrench_index == 0  # the update writes the wrench as group 0
                 if self._divergence_velocity is not None:  # checked above with none: it refuses nothing then
                     floats[_SF_V_MAX] = self._divergence_velocity
                 thrusts = self._thrust_command_index if allocates else None
@@ -1239,8 +1241,9 @@ def PflController_(T):
 
         def _UpdateWrench(self, context, discrete_state):
             sample = self._sample
-            port = self._base_acceleration_port
-            if sample is not None and (port is None or self._base_acceleration(context) is None):
+            # No call at all when the port is not declared.
+            a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)
+            if sample is not None and a_W is None:
                 # The common case (every sample once the kernels are taken up), in the fewest
                 # calls: the state input's value as a read-only view (no copy; the kernel only
                 # reads it), the kernel writing into the new state's own vectors (group 0 is
@@ -1266,8 +1269,6 @@ def PflController_(T):
                 if reason:
                     return EventStatus.ReachedTermination(self, f"diverged: {reason}")
             x_ref = self._x_ref if self._reference_port is None else self._reference_port.Eval(context)
-            # No call at all when the port is not declared.
-            a_W = None if self._base_acceleration_port is None else self._base_acceleration(context)
             if self._chain is not None and a_W is None:  # compiled (the kernel refused, or is not taken up)
                 # The kernels write into the new state's own vectors (float arrays in place).
                 u = discrete_state.get_mutable_value(self._wrench_index)

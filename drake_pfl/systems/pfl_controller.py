@@ -392,13 +392,13 @@ def _sample_kernel(x, x_ref, floats, ints, M, h, u, f):  # pragma: no cover (com
     return True
 
 
-def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None, v_max=math.inf):
+def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None):
     """(floats, ints) of `_sample_kernel` for the chain table `chain`, the field g_W, the law's
     constant arguments `law` (q_j's position, the J_y fit (3 x 9), gains, wraps, coupling,
-    max_cond: PflController's `_compiled_args`), for the thrusts `allocation`: (the yaw map's
+    max_cond: PflController's `_compiled_args`) and, for the thrusts, `allocation`: (the yaw map's
     position or None, offset, sign, and the closed form's Q, low, high, n, tau_low, tau_high,
-    f_min, f_max: ThrustAllocation's `_compiled_args`; None: no thrusts), and the divergence
-    bound v_max on the joint speeds (inf: none)."""
+    f_min, f_max: ThrustAllocation's `_compiled_args`); None: no thrusts. No divergence bound
+    (inf: the controller writes its own into floats[_SF_V_MAX] once it has verified the kernel)."""
     position, jacobian, gains, wrap, coupling, max_cond = law
     yaw, Q, low, high, nvec, tau_low, tau_high, f_min, f_max = (
         ((-1.0, 0.0, 1.0), np.zeros((4, 3)), *[np.zeros(4)] * 3, 0.0, 0.0, 0.0, 0.0)
@@ -407,7 +407,7 @@ def _pack_sample_arguments(chain, g_W, compensation, law, allocation=None, v_max
     )
     floats = np.concatenate(
         [
-            [max_cond, tau_low, tau_high, f_min, f_max, v_max],
+            [max_cond, tau_low, tau_high, f_min, f_max, math.inf],
             [-1.0 if yaw[0] is None else float(yaw[0]), yaw[1], yaw[2]],
             g_W, np.ravel(jacobian), np.ravel(Q), low, high, nvec, gains, np.ravel(chain),
         ]
